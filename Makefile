@@ -1,0 +1,30 @@
+# The two commands of the contract: `make demo` and `make test`.
+# Both set everything up on a fresh machine (a .venv in the checkout, the pinned
+# CPU build of torch, the package in editable mode with its test extras).
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.ramvo-installed
+TORCH  := torch==2.13.0
+
+.PHONY: demo test setup clean
+
+setup: $(STAMP)
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml constraints.txt | $(PY)
+	$(PY) -m pip install --quiet --disable-pip-version-check $(TORCH)
+	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
+	@touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+demo: $(STAMP)
+	$(VENV)/bin/ramvo demo --out demo-out
+
+clean:
+	rm -rf demo-out .pytest_cache

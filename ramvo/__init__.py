@@ -1,0 +1,51 @@
+"""ramvo: RAM-VO, learned monocular visual odometry with hard attention.
+
+The public API is re-exported here lazily, so ``import ramvo`` stays cheap and
+torch is imported only when a model-related name is first used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+# public name -> module that defines it
+_EXPORTS: dict[str, str] = {
+    "RamvoError": "ramvo.errors",
+    # trajectories and poses
+    "read_kitti": "ramvo.trajectory",
+    "write_kitti": "ramvo.trajectory",
+    "read_tum": "ramvo.trajectory",
+    "write_tum": "ramvo.trajectory",
+    "load_trajectory": "ramvo.trajectory",
+    # evaluation
+    "evaluate": "ramvo.metrics",
+    "kitti_odometry_error": "ramvo.metrics",
+    "ate": "ramvo.metrics",
+    "rpe": "ramvo.metrics",
+    # data
+    "synthesize": "ramvo.data.synth",
+    "read_sequence": "ramvo.data.kitti",
+    "build_cache": "ramvo.data.cache",
+    # model and training
+    "RamvoConfig": "ramvo.configs",
+    "get_config": "ramvo.configs",
+    "RamVO": "ramvo.model.ramvo",
+    "train": "ramvo.train.trainer",
+    "Odometry": "ramvo.predict",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ramvo' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

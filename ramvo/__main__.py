@@ -1,0 +1,5 @@
+import sys
+
+from ramvo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,81 @@
+"""Atomic file writing and output-path checks shared by every writer.
+
+Every file ramvo writes goes to a temporary name in the destination folder and
+is renamed over the target only once complete, so an interrupted process leaves
+either the old file or the new one, never a half-written one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Iterator
+
+from .errors import RamvoError
+
+
+def check_output_path(path: str | os.PathLike[str], what: str = "output file") -> Path:
+    """Fail early (before any work) if ``path`` cannot be written.
+
+    The parent folder must exist and be writable; ``path`` must not be a folder.
+    """
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise RamvoError(f"{what} {p} is a folder; give a file name such as {p / 'out.txt'}")
+    if not parent.is_dir():
+        raise RamvoError(f"cannot write {what} {p}: folder {parent} does not exist (create it first)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RamvoError(f"cannot write {what} {p}: folder {parent} is not writable")
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """Create ``path`` (and parents) if needed and check it is a writable folder."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise RamvoError(f"{what} {p} exists and is not a folder; choose another path")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RamvoError(f"cannot create {what} {p}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise RamvoError(f"{what} {p} is not writable")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it over ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    A full disk (``OSError``) is reported as a :class:`RamvoError` that says the
+    previous file was kept.
+    """
+    target = Path(path)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise RamvoError(
+            f"could not write {target}: {exc.strerror or exc}; the previous file (if any) was kept"
+        ) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs: object) -> Iterator[IO]:
+    """Open a temporary file beside ``path`` for writing; rename on success."""
+    with atomic_path(path) as tmp:
+        with open(tmp, mode, **kwargs) as fh:  # type: ignore[call-overload]
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
