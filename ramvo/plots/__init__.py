@@ -1,0 +1,1 @@
+"""Figures (matplotlib, Agg backend); each module draws one family of plots."""
