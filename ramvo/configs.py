@@ -1,0 +1,339 @@
+"""Model and training configurations: one frozen dataclass and the named presets.
+
+Every hyper-parameter lives in :class:`RamvoConfig`; its defaults are the paper's
+(8 glimpses of 3 scales at 32 px, 2 stacked LSTMs of 1024 units, batch 128,
+Adam 1e-4 / 1e-6, 400 epochs). The presets in :data:`PRESETS` are the paper's
+experiments (the number-of-observations and the PPO tables) plus a small
+``demo`` config for CPU runs.
+
+    >>> cfg = get_config("ppo-256", ["epochs=10", "flip_augment=true"])
+    >>> cfg.hidden, cfg.epochs, cfg.rl
+    (256, 10, 'ppo')
+
+This module imports only the standard library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import typing
+import warnings
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+from ramvo.errors import ConfigError
+
+MODELS = ("ramvo", "deepvo")
+POLICIES = ("learned", "random", "center")
+FIRST_LOCATIONS = ("random", "center")
+RL_ALGORITHMS = ("none", "reinforce", "ppo")
+INITS = ("he", "default")
+
+
+@dataclass(frozen=True)
+class RamvoConfig:
+    """Everything that defines a model and how it is trained.
+
+    Frozen: derive variants with :meth:`replace`. Values are checked on
+    construction (:meth:`validate`), so an invalid config cannot exist.
+    """
+
+    # ---- identity -----------------------------------------------------------
+    name: str = "custom"
+    """Preset name (or "custom"); used in run names together with :meth:`config_hash`."""
+    model: str = "ramvo"
+    """Architecture: "ramvo" (this model) or "deepvo" (full-image baseline sharing the trainer)."""
+
+    # ---- model --------------------------------------------------------------
+    hidden: int = 1024
+    """Hidden units of each of the two stacked LSTM layers of the core network (256, 512, 1024)."""
+    glimpses: int = 8
+    """Number of glimpses T taken per image pair."""
+    patch: int = 32
+    """Side in pixels of the smallest patch; every scale is pooled to this side (multiple of 8)."""
+    scales: int = 3
+    """Patches per glimpse, of side patch * 2**k for k < scales (32, 64, 128 px), pooled to `patch`."""
+    height: int = 360
+    """Input image height in pixels (the paper resizes KITTI to 1200x360)."""
+    width: int = 1200
+    """Input image width in pixels."""
+    policy: str = "learned"
+    """Where glimpses 2..T look: "learned" (Gaussian locator), "random" (uniform) or "center"."""
+    first_location: str = "random"
+    """Where the first glimpse looks: "random" (uniform, as in the paper) or "center"."""
+    rl: str = "reinforce"
+    """Policy training: "none", "reinforce" (with a baseline) or "ppo" (clipped surrogate)."""
+    std_init: float = 0.17
+    """Initial std of the location policy, in location units ([-1, 1] spans the image)."""
+    std_min: float = 0.01
+    """Lower bound of the learned policy standard deviation."""
+    std_max: float = 0.5
+    """Upper bound of the learned policy standard deviation."""
+    init: str = "he"
+    """Weight init: "he" (Kaiming convs and linears) or "default" (PyTorch's); LSTMs always orthogonal."""
+    glimpse_norm: bool = True
+    """LayerNorm (no affine parameters) on the "what" vector before the product with "where"."""
+
+    # ---- optimisation -------------------------------------------------------
+    epochs: int = 400
+    """Training epochs (no early stopping, no learning-rate decay)."""
+    batch_size: int = 128
+    """Image pairs per supervised update."""
+    lr: float = 1e-4
+    """Adam learning rate of the supervised part (glimpse, core, regressor)."""
+    rl_lr: float = 1e-6
+    """Adam learning rate of the policy part (locator, baseliner)."""
+    rot_weight: float = 1.0
+    """Weight k of the rotation term in the loss L = |p_hat - p|^2 + k |phi_hat - phi|^2."""
+    grad_clip: float = 1.0
+    """Maximum global gradient norm of each optimizer step (0 = no clipping)."""
+    rl_start_epoch: int = 0
+    """Curriculum: epochs before this one train the supervised part only."""
+    ppo_updates: int = 20
+    """PPO policy updates per supervised update (the paper's 20:1 refinement)."""
+    ppo_clip: float = 0.2
+    """PPO ratio clipping epsilon."""
+    ppo_memory: int = 1
+    """Number of most recent supervised batches kept in the PPO replay memory."""
+    entropy_coef: float = 0.0
+    """Weight of the policy entropy bonus in the RL loss."""
+    flip_augment: bool = False
+    """Augment training pairs with horizontal flips (pose mirrored accordingly)."""
+    val_every: int = 5
+    """Validate every this many epochs."""
+    seed: int = 0
+    """Seed of every random generator of a run."""
+    num_workers: int = 2
+    """Data-loader worker processes."""
+
+    def __post_init__(self) -> None:
+        hints = _field_types()
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            expected = hints[f.name]
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                object.__setattr__(self, f.name, float(value))
+            elif not _has_type(value, expected):
+                raise ConfigError(
+                    f"config field {f.name!r} must be {expected.__name__}, got {value!r} "
+                    f"({type(value).__name__}); fix the value passed for {f.name!r}"
+                )
+        self.validate()
+
+    # ---- checks -------------------------------------------------------------
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` on an impossible combination of values."""
+
+        def fail(message: str) -> None:
+            raise ConfigError(f"config {self.name!r}: {message}")
+
+        def choice(key: str, options: tuple[str, ...]) -> None:
+            if getattr(self, key) not in options:
+                fail(f"{key}={getattr(self, key)!r} is not one of {', '.join(options)}")
+
+        choice("model", MODELS)
+        choice("policy", POLICIES)
+        choice("first_location", FIRST_LOCATIONS)
+        choice("rl", RL_ALGORITHMS)
+        choice("init", INITS)
+        if not self.name:
+            fail("name must not be empty")
+        positive = ("hidden", "glimpses", "patch", "height", "width", "epochs", "batch_size",
+                    "ppo_updates", "ppo_memory", "val_every")
+        for key in positive:
+            if getattr(self, key) < 1:
+                fail(f"{key}={getattr(self, key)} must be >= 1")
+        for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
+                    "entropy_coef"):
+            if getattr(self, key) < 0:
+                fail(f"{key}={getattr(self, key)} must be >= 0")
+        for key in ("lr", "rl_lr"):
+            if not getattr(self, key) > 0:
+                fail(f"{key}={getattr(self, key)} must be > 0")
+        if self.patch % 8:
+            fail(f"patch={self.patch} must be a multiple of 8 (the glimpse CNNs stride by 8)")
+        if not 1 <= self.scales <= 3:
+            fail(f"scales={self.scales} must be 1, 2 or 3 (one CNN pipeline per scale)")
+        if not 0 < self.std_min < self.std_init < self.std_max:
+            fail(f"need 0 < std_min < std_init < std_max, got {self.std_min}, {self.std_init}, "
+                 f"{self.std_max}")
+        if not 0 < self.ppo_clip < 1:
+            fail(f"ppo_clip={self.ppo_clip} must be in (0, 1)")
+        if self.policy == "center" and self.first_location != "center":
+            fail("policy 'center' looks only at the centre: set first_location=center")
+        if self.policy != "learned" and self.rl != "none":
+            fail(f"policy {self.policy!r} has nothing to learn: set rl=none (or policy=learned)")
+        if self.policy == "learned" and self.glimpses == 1:
+            fail("policy 'learned' with glimpses=1 never uses the locator: "
+                 "set glimpses >= 2 or policy=random/center with rl=none")
+        if self.policy == "learned" and self.rl == "none":
+            warnings.warn(f"config {self.name!r}: policy 'learned' with rl=none keeps the "
+                          "locator at its initial weights", stacklevel=3)
+        if self.rl != "none" and self.rl_start_epoch >= self.epochs:
+            warnings.warn(f"config {self.name!r}: rl_start_epoch={self.rl_start_epoch} >= "
+                          f"epochs={self.epochs}, the policy is never trained", stacklevel=3)
+
+    # ---- conversions --------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """All fields as a plain JSON-serialisable dict (field order)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> RamvoConfig:
+        """Build from a dict (e.g. a checkpoint's); missing keys take the defaults."""
+        unknown = sorted(set(d) - set(field_names()))
+        if unknown:
+            raise ConfigError(f"unknown config key(s) {', '.join(unknown)}; "
+                              f"valid keys: {', '.join(field_names())}")
+        return cls(**dict(d))
+
+    def replace(self, **changes: Any) -> RamvoConfig:
+        """A copy with some fields changed (validated like any new config)."""
+        unknown = sorted(set(changes) - set(field_names()))
+        if unknown:
+            raise ConfigError(f"unknown config key(s) {', '.join(unknown)}; "
+                              f"valid keys: {', '.join(field_names())}")
+        return dataclasses.replace(self, **changes)
+
+    def config_hash(self) -> str:
+        """8 hex digits of the sha1 of the canonical JSON of every field (stable across runs)."""
+        canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(canonical.encode("utf-8")).hexdigest()[:8]
+
+    def describe(self) -> str:
+        """One line: the preset's description, or a summary for a custom config."""
+        if self.name in DESCRIPTIONS:
+            return DESCRIPTIONS[self.name]
+        return f"{self.glimpses} glimpses, H={self.hidden}, policy {self.policy}, rl {self.rl}"
+
+
+def field_names() -> list[str]:
+    """Names of every config field, in declaration order."""
+    return [f.name for f in dataclasses.fields(RamvoConfig)]
+
+
+def _field_types() -> dict[str, type]:
+    hints = typing.get_type_hints(RamvoConfig)
+    return {f.name: hints[f.name] for f in dataclasses.fields(RamvoConfig)}
+
+
+def _has_type(value: Any, expected: type) -> bool:
+    if expected is bool:
+        return isinstance(value, bool)
+    if expected is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if expected is float:
+        return isinstance(value, float)
+    return isinstance(value, expected)
+
+
+# ---- presets ----------------------------------------------------------------
+
+_PAPER = RamvoConfig()
+
+
+def _preset(name: str, description: str, **changes: Any) -> RamvoConfig:
+    DESCRIPTIONS[name] = description
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return dataclasses.replace(_PAPER, name=name, **changes)
+
+
+DESCRIPTIONS: dict[str, str] = {}
+
+PRESETS: dict[str, RamvoConfig] = {
+    cfg.name: cfg
+    for cfg in (
+        _preset("center-1", "observations table: 1 glimpse at the image centre, no RL",
+                glimpses=1, policy="center", first_location="center", rl="none"),
+        _preset("random-1", "observations table: 1 glimpse at a random location, no RL",
+                glimpses=1, policy="random", rl="none"),
+        _preset("glimpses-4", "observations table: 4 glimpses, policy trained with REINFORCE",
+                glimpses=4),
+        _preset("glimpses-8",
+                "observations table: 8 glimpses, policy trained with REINFORCE (RAM-VO)",
+                glimpses=8),
+        _preset("glimpses-12", "observations table: 12 glimpses, policy trained with REINFORCE",
+                glimpses=12),
+        _preset("random-8", "observations table: 8 glimpses at random locations, no RL",
+                glimpses=8, policy="random", rl="none"),
+        _preset("ppo-256", "PPO table: 8 glimpses, PPO policy, 256 hidden units (2.97M params)",
+                hidden=256, rl="ppo"),
+        _preset("ppo-512", "PPO table: 8 glimpses, PPO policy, 512 hidden units (5.92M params)",
+                hidden=512, rl="ppo"),
+        _preset("ppo-1024", "PPO table: 8 glimpses, PPO policy, 1024 hidden units (16.54M params)",
+                hidden=1024, rl="ppo"),
+        _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
+                "supervised warm-up (CPU demo on synthetic data)",
+                hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=3,
+                epochs=12, batch_size=32, lr=3e-4, rl_lr=1e-4, val_every=1, num_workers=0),
+    )
+}
+
+
+def preset_names() -> list[str]:
+    """Names of the presets, paper experiments first."""
+    return list(PRESETS)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``key=value`` override, converting the value to the field's type."""
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key:
+        raise ConfigError(f"override {text!r} is not of the form key=value (e.g. hidden=256)")
+    types = _field_types()
+    if key not in types:
+        raise ConfigError(f"unknown config key {key!r} in override {text!r}; "
+                          f"valid keys: {', '.join(field_names())}")
+    expected = types[key]
+    try:
+        return key, _convert(raw, expected)
+    except ValueError:
+        raise ConfigError(f"override {key}={raw!r}: expected {_TYPE_HELP[expected]}") from None
+
+
+_TYPE_HELP: dict[type, str] = {
+    int: "an integer (e.g. 8)",
+    float: "a number (e.g. 1e-4)",
+    bool: "a boolean (true/false, 1/0, yes/no)",
+    str: "a string",
+}
+
+_BOOLS = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+
+def _convert(raw: str, expected: type) -> Any:
+    if expected is bool:
+        if raw.lower() not in _BOOLS:
+            raise ValueError(raw)
+        return _BOOLS[raw.lower()]
+    if expected is int:
+        return int(raw)
+    if expected is float:
+        return float(raw)
+    if not raw:
+        raise ValueError(raw)
+    return raw
+
+
+def get_config(name: str, overrides: Iterable[str] = ()) -> RamvoConfig:
+    """The preset ``name`` with ``key=value`` overrides applied (types checked).
+
+    Raises :class:`ConfigError` for an unknown name or key, or a value of the
+    wrong type, listing what is valid.
+    """
+    if name not in PRESETS:
+        raise ConfigError(f"unknown config {name!r}; valid names: {', '.join(PRESETS)}")
+    changes = dict(parse_override(text) for text in overrides)
+    if not changes:
+        return PRESETS[name]
+    return PRESETS[name].replace(**changes)
+
+
+__all__ = [
+    "RamvoConfig", "PRESETS", "DESCRIPTIONS", "get_config", "parse_override", "field_names",
+    "preset_names", "MODELS", "POLICIES", "FIRST_LOCATIONS", "RL_ALGORITHMS", "INITS",
+]

@@ -1,0 +1,82 @@
+"""Model cost: parameter counts, multiply-accumulates per image pair, data fraction.
+
+Counts are measured on a model built on the ``meta`` device (no memory, no
+arithmetic), so they are instant even for H = 1024 and always agree with the
+code in :mod:`ramvo.model`.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from ramvo.configs import RamvoConfig
+from ramvo.errors import ModelError
+
+PARTS = ("glimpse", "core", "locator", "baseliner", "regressor")
+
+
+def _meta_model(cfg: RamvoConfig) -> nn.Module:
+    if cfg.model != "ramvo":
+        raise ModelError(f"no cost model for model {cfg.model!r} here; "
+                         "this module covers model=ramvo")
+    from ramvo.model.ramvo import RamVO
+
+    with torch.device("meta"):
+        return RamVO(cfg)
+
+
+def param_counts(cfg: RamvoConfig) -> dict[str, int]:
+    """``params``: the paper's count (glimpse + core + regressor, 16,543,494 for H = 1024);
+    ``params_total``: with the locator and the baseliner."""
+    model = _meta_model(cfg)
+    return {"params": model.paper_param_count(), "params_total": model.total_param_count()}
+
+
+def macs_by_part(cfg: RamvoConfig) -> dict[str, int]:
+    """Multiply-accumulates of one deterministic forward of one pair, per part.
+
+    Convolutions, linear layers and LSTM cells (their two matrix products) are
+    counted, for every glimpse; pooling, normalisation and element-wise
+    operations are not. The locator runs T-1 times, the baseliner too (it is
+    needed for training only).
+    """
+    model = _meta_model(cfg)
+    counts = dict.fromkeys(PARTS, 0)
+
+    def hook_for(part: str):
+        def hook(module: nn.Module, inputs: tuple, output) -> None:
+            if isinstance(module, nn.Conv2d):
+                k = module.kernel_size[0] * module.kernel_size[1]
+                counts[part] += output[0].numel() * (module.in_channels // module.groups) * k
+            elif isinstance(module, nn.Linear):
+                counts[part] += output[0].numel() * module.in_features
+            elif isinstance(module, nn.LSTMCell):
+                counts[part] += 4 * module.hidden_size * (module.input_size + module.hidden_size)
+        return hook
+
+    for part in PARTS:
+        for module in getattr(model, part).modules():
+            if isinstance(module, (nn.Conv2d, nn.Linear, nn.LSTMCell)):
+                module.register_forward_hook(hook_for(part))
+    pair = torch.zeros(1, 2, cfg.height, cfg.width, device="meta")
+    with torch.no_grad():
+        model(pair, deterministic=True)
+    return counts
+
+
+def macs_per_pair(cfg: RamvoConfig) -> int:
+    """Inference multiply-accumulates per image pair: glimpse, core, locator and regressor."""
+    parts = macs_by_part(cfg)
+    return sum(v for k, v in parts.items() if k != "baseliner")
+
+
+def data_fraction(cfg: RamvoConfig) -> float:
+    """Fraction of the input pixels the glimpses read: T * scales * patch^2 / (H * W).
+
+    0.0569 for 8 glimpses of 3 x 32 x 32 on 1200 x 360 (the paper's 5.7 %).
+    """
+    return cfg.glimpses * cfg.scales * cfg.patch * cfg.patch / (cfg.height * cfg.width)
+
+
+__all__ = ["param_counts", "macs_by_part", "macs_per_pair", "data_fraction"]

@@ -1,0 +1,162 @@
+"""The glimpse sensor and the glimpse network (paper, section III-A).
+
+Locations are in normalised image coordinates ``l = (x, y)`` in ``[-1, 1]^2``:
+x = -1 is the left-most pixel column and x = +1 the right-most one, y = -1 the
+top row and y = +1 the bottom row. The pixel centre of a glimpse is
+
+    col = round((x + 1) / 2 * (W - 1)),    row = round((y + 1) / 2 * (H - 1))
+
+(:func:`location_to_pixels`; ``round`` is half-to-even, as ``torch.round``).
+A patch of even side s centred there covers rows ``row - s/2 .. row + s/2 - 1``
+and the same for columns; pixels outside the image read as zero.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+
+def location_to_pixels(l: Any, height: int, width: int, round: bool = False) -> Any:
+    """Map locations ``[..., 2]`` (x, y in [-1, 1]) to pixel centres ``[..., 2]`` (col, row).
+
+    Works on torch tensors and numpy arrays. With ``round=True`` the result is
+    the integer pixel the glimpse sensor centres its patches on.
+    """
+    if isinstance(l, torch.Tensor):
+        col = (l[..., 0] + 1) / 2 * (width - 1)
+        row = (l[..., 1] + 1) / 2 * (height - 1)
+        px = torch.stack([col, row], dim=-1)
+        return torch.round(px).long() if round else px
+    import numpy as np
+
+    px = (np.asarray(l, dtype=np.float64) + 1) / 2 * np.array([width - 1, height - 1])
+    return np.round(px).astype(np.int64) if round else px
+
+
+def pixels_to_location(px: Any, height: int, width: int) -> Any:
+    """Inverse of :func:`location_to_pixels`: pixel centres (col, row) -> locations (x, y)."""
+    if isinstance(px, torch.Tensor):
+        px = px.float()
+        return torch.stack([px[..., 0] / (width - 1), px[..., 1] / (height - 1)], dim=-1) * 2 - 1
+    import numpy as np
+
+    return np.asarray(px, dtype=np.float64) / np.array([width - 1, height - 1]) * 2 - 1
+
+
+class GlimpseSensor(nn.Module):
+    """Cut ``scales`` square patches of side patch * 2**k around a location, pool all to ``patch``.
+
+    The image pair is padded once by half the largest side with zeros
+    (:meth:`pad`); every glimpse then gathers the largest patch with one
+    precomputed index grid, and the smaller patches are its central crops.
+    """
+
+    def __init__(self, patch: int = 32, scales: int = 3) -> None:
+        super().__init__()
+        self.patch = patch
+        self.scales = scales
+        self.sizes = [patch * 2**k for k in range(scales)]  # [32, 64, 128]
+        self.margin = self.sizes[-1] // 2  # zero padding on every side: 64
+        # offsets of the largest patch's rows/cols from its centre: [-64 .. 63]
+        offsets = torch.arange(self.sizes[-1]) - self.margin
+        self.register_buffer("offsets", offsets, persistent=False)
+
+    def pad(self, pair: torch.Tensor) -> torch.Tensor:
+        """``[B, C, H, W]`` -> ``[B, C, H + 2m, W + 2m]`` with m zero pixels on each side."""
+        return F.pad(pair, (self.margin,) * 4)
+
+    def extract(self, padded: torch.Tensor, l: torch.Tensor, height: int, width: int
+                ) -> torch.Tensor:
+        """Patches at ``l [B, 2]`` from a :meth:`pad`-ded pair ``[B, C, H+2m, W+2m]``.
+
+        Returns ``[B, scales, C, patch, patch]``: scale 0 is the full-resolution
+        centre, scale k the 2**k larger neighbourhood average-pooled by 2**k.
+        """
+        B, C, Hp, Wp = padded.shape
+        S = self.sizes[-1]
+        l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
+        centre = location_to_pixels(l, height, width, round=True)  # [B, 2] (col, row)
+        rows = centre[:, 1:2] + self.margin + self.offsets  # [B, S] rows in the padded image
+        cols = centre[:, 0:1] + self.margin + self.offsets  # [B, S]
+        flat = (rows[:, :, None] * Wp + cols[:, None, :]).reshape(B, 1, S * S)  # [B, 1, S*S]
+        big = torch.gather(padded.reshape(B, C, Hp * Wp), 2, flat.expand(B, C, S * S))
+        big = big.reshape(B, C, S, S)  # the largest patch [B, C, 128, 128]
+        patches = []
+        for size in self.sizes:
+            start = (S - size) // 2
+            crop = big[:, :, start:start + size, start:start + size]
+            if size != self.patch:
+                crop = F.avg_pool2d(crop, size // self.patch)
+            patches.append(crop)
+        return torch.stack(patches, dim=1)
+
+    def forward(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+        """``pair [B, C, H, W]``, ``l [B, 2]`` -> patches ``[B, scales, C, patch, patch]``."""
+        return self.extract(self.pad(pair), l, pair.shape[-2], pair.shape[-1])
+
+
+def _conv_stack(channels: list[int], strides: list[int], kernel: int) -> nn.Sequential:
+    """Conv(kernel, 'same' padding) + ReLU for each consecutive channel pair; no pooling."""
+    layers: list[nn.Module] = []
+    for c_in, c_out, stride in zip(channels[:-1], channels[1:], strides):
+        layers += [nn.Conv2d(c_in, c_out, kernel, stride=stride, padding=kernel // 2), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+class PatchEncoder(nn.Module):
+    """One CNN pipeline: a ``[B, 2, p, p]`` patch -> a ``[B, out]`` feature vector.
+
+    P1 (fine scale): six 3x3 convs 2-32-32-64-64-128-128, strides 1,1,2,1,2,2,
+    so 32x32 -> 128x4x4 = 2048 features -> FC 256. P2, P3 (coarse scales): four
+    5x5 convs 2-32-32-64-64, strides 1,2,2,2, so 32x32 -> 64x4x4 = 1024 -> FC 128.
+    """
+
+    def __init__(self, channels: list[int], strides: list[int], kernel: int, patch: int,
+                 out: int) -> None:
+        super().__init__()
+        self.convs = _conv_stack(channels, strides, kernel)
+        side = patch
+        for s in strides:
+            side = (side - 1) // s + 1
+        self.fc = nn.Linear(channels[-1] * side * side, out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``[B, 2, p, p]`` -> ``[B, out]`` (ReLU)."""
+        return F.relu(self.fc(self.convs(x).flatten(1)))
+
+
+class GlimpseNetwork(nn.Module):
+    """Sensor + encoders: (pair, l) -> glimpse vector g = what * where, ``[B, 512]``.
+
+    "what" concatenates the P1 (256), P2 (128) and P3 (128) features, optionally
+    layer-normalised (no affine parameters, so the parameter count is the
+    paper's) to keep the LSTM inputs O(1). "where" encodes l with
+    FC 2->256, ReLU, FC 256->512. The product is left linear (no ReLU): the
+    signs carry the location modulation into the core.
+    """
+
+    def __init__(self, patch: int = 32, scales: int = 3, norm: bool = True) -> None:
+        super().__init__()
+        self.sensor = GlimpseSensor(patch, scales)
+        fine = PatchEncoder([2, 32, 32, 64, 64, 128, 128], [1, 1, 2, 1, 2, 2], 3, patch, 256)
+        coarse = [PatchEncoder([2, 32, 32, 64, 64], [1, 2, 2, 2], 5, patch, 128)
+                  for _ in range(scales - 1)]
+        self.encoders = nn.ModuleList([fine, *coarse])  # P1, P2, P3
+        self.out_features = 256 + 128 * (scales - 1)  # 512
+        self.norm = (nn.LayerNorm(self.out_features, elementwise_affine=False) if norm
+                     else nn.Identity())
+        self.where = nn.Sequential(nn.Linear(2, 256), nn.ReLU(), nn.Linear(256, self.out_features))
+
+    def encode(self, patches: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+        """``patches [B, scales, 2, p, p]``, ``l [B, 2]`` -> ``g [B, 512]``."""
+        what = torch.cat([enc(patches[:, k]) for k, enc in enumerate(self.encoders)], dim=1)
+        return self.norm(what) * self.where(l)
+
+    def forward(self, padded: torch.Tensor, l: torch.Tensor, height: int, width: int
+                ) -> torch.Tensor:
+        """``padded [B, 2, H+128, W+128]`` (from ``sensor.pad``), ``l [B, 2]`` -> ``g [B, 512]``."""
+        return self.encode(self.sensor.extract(padded, l, height, width), l)

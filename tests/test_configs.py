@@ -1,0 +1,168 @@
+"""Configs: paper defaults, presets, overrides, validation, the ``ramvo configs`` command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import warnings
+
+import pytest
+
+from ramvo.configs import PRESETS, RamvoConfig, field_names, get_config, parse_override
+from ramvo.errors import ConfigError
+
+NAMES = ["center-1", "random-1", "glimpses-4", "glimpses-8", "glimpses-12", "random-8",
+         "ppo-256", "ppo-512", "ppo-1024", "demo"]
+
+
+def test_defaults_are_the_papers_hyper_parameters():
+    cfg = RamvoConfig()
+    assert (cfg.hidden, cfg.glimpses, cfg.patch, cfg.scales) == (1024, 8, 32, 3)
+    assert (cfg.height, cfg.width) == (360, 1200)
+    assert (cfg.epochs, cfg.batch_size, cfg.lr, cfg.rl_lr) == (400, 128, 1e-4, 1e-6)
+    assert (cfg.policy, cfg.first_location, cfg.rl) == ("learned", "random", "reinforce")
+    assert cfg.rot_weight == 1.0 and cfg.ppo_updates == 20
+
+
+def test_presets():
+    assert list(PRESETS) == NAMES
+    for name, cfg in PRESETS.items():
+        assert cfg.name == name and cfg.describe()
+    c = PRESETS["center-1"]
+    assert (c.glimpses, c.policy, c.first_location, c.rl) == (1, "center", "center", "none")
+    assert c.hidden == 1024
+    r = PRESETS["random-1"]
+    assert (r.glimpses, r.policy, r.rl) == (1, "random", "none")
+    assert [PRESETS[f"glimpses-{t}"].glimpses for t in (4, 8, 12)] == [4, 8, 12]
+    assert all(PRESETS[f"glimpses-{t}"].rl == "reinforce" for t in (4, 8, 12))
+    assert (PRESETS["random-8"].policy, PRESETS["random-8"].rl) == ("random", "none")
+    for h in (256, 512, 1024):
+        p = PRESETS[f"ppo-{h}"]
+        assert (p.hidden, p.rl, p.glimpses, p.policy) == (h, "ppo", 8, "learned")
+    demo = PRESETS["demo"]
+    assert demo.rl != "none" and demo.rl_start_epoch > 0 and demo.hidden <= 256
+    assert demo.rl_start_epoch < demo.epochs
+
+
+def test_overrides_are_typed():
+    cfg = get_config("ppo-256", ["epochs=3", "lr=3e-4", "flip_augment=yes", "policy=learned",
+                                 "glimpse_norm=0", "grad_clip=2"])
+    assert cfg.epochs == 3 and cfg.lr == 3e-4 and cfg.flip_augment is True
+    assert cfg.glimpse_norm is False and cfg.grad_clip == 2.0 and isinstance(cfg.grad_clip, float)
+    assert cfg.hidden == 256 and cfg.name == "ppo-256"
+    for text, value in [("true", True), ("False", False), ("1", True), ("no", False)]:
+        assert parse_override(f"flip_augment={text}") == ("flip_augment", value)
+    assert get_config("demo") is PRESETS["demo"]
+
+
+def test_unknown_name_lists_valid_names():
+    with pytest.raises(ConfigError) as err:
+        get_config("ppo-2048")
+    assert "ppo-2048" in str(err.value)
+    assert all(name in str(err.value) for name in NAMES)
+
+
+def test_unknown_key_lists_valid_keys():
+    with pytest.raises(ConfigError) as err:
+        get_config("demo", ["hiden=3"])
+    assert "hiden" in str(err.value)
+    assert all(key in str(err.value) for key in field_names())
+
+
+@pytest.mark.parametrize("override, expected", [
+    ("hidden=1.5", "integer"), ("lr=fast", "number"), ("flip_augment=maybe", "boolean"),
+    ("glimpses=", "integer"),
+])
+def test_bad_value_names_key_value_and_type(override, expected):
+    key, _, value = override.partition("=")
+    with pytest.raises(ConfigError) as err:
+        get_config("demo", [override])
+    message = str(err.value)
+    assert key in message and repr(value) in message and expected in message
+
+
+def test_malformed_override():
+    with pytest.raises(ConfigError, match="key=value"):
+        get_config("demo", ["hidden"])
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"glimpses": 0}, "glimpses"),
+    ({"hidden": 0}, "hidden"),
+    ({"policy": "greedy"}, "policy"),
+    ({"rl": "a2c"}, "rl"),
+    ({"policy": "random", "rl": "ppo"}, "rl=none"),
+    ({"policy": "center", "first_location": "center", "rl": "reinforce"}, "rl=none"),
+    ({"policy": "center", "rl": "none"}, "first_location=center"),
+    ({"glimpses": 1}, "glimpses"),
+    ({"std_init": 0.6}, "std_init"),
+    ({"patch": 20}, "multiple of 8"),
+    ({"scales": 4}, "scales"),
+    ({"ppo_clip": 0.0}, "ppo_clip"),
+    ({"lr": 0.0}, "lr"),
+    ({"hidden": "big"}, "hidden"),
+    ({"flip_augment": 1}, "flip_augment"),
+])
+def test_validation(changes, match):
+    with pytest.raises(ConfigError, match=match):
+        RamvoConfig(**changes)
+
+
+def test_learned_policy_without_rl_warns():
+    with pytest.warns(UserWarning, match="rl=none"):
+        get_config("glimpses-8", ["rl=none"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for name in NAMES:
+            get_config(name)
+
+
+def test_dict_round_trip_hash_and_replace():
+    cfg = get_config("ppo-512", ["epochs=7"])
+    d = json.loads(json.dumps(cfg.to_dict()))
+    assert list(d) == field_names()
+    assert RamvoConfig.from_dict(d) == cfg
+    assert RamvoConfig.from_dict({"hidden": 256}).hidden == 256
+    h = cfg.config_hash()
+    assert len(h) == 8 and int(h, 16) >= 0
+    assert RamvoConfig.from_dict(d).config_hash() == h
+    assert cfg.replace(epochs=8).config_hash() != h
+    assert cfg.replace(epochs=8).epochs == 8 and cfg.epochs == 7
+    with pytest.raises(ConfigError, match="valid keys"):
+        RamvoConfig.from_dict({**d, "depth": 3})
+    with pytest.raises(ConfigError, match="valid keys"):
+        cfg.replace(depth=3)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.hidden = 3  # type: ignore[misc]
+
+
+def test_int_is_accepted_for_float_fields():
+    cfg = RamvoConfig(lr=1, rot_weight=2)
+    assert cfg.lr == 1.0 and isinstance(cfg.lr, float) and isinstance(cfg.rot_weight, float)
+
+
+def _ramvo(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ramvo", "configs", *args],
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_cli_lists_every_preset():
+    result = _ramvo()
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert [line.split()[0] for line in lines] == NAMES
+    listed = json.loads(_ramvo("--json").stdout)
+    assert list(listed) == NAMES and listed["ppo-256"]["hidden"] == 256
+
+
+def test_cli_prints_one_config_with_overrides():
+    result = _ramvo("demo", "--set", "hidden=128", "--set", "epochs=2", "--json")
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    assert data["hidden"] == 128 and data["epochs"] == 2 and data["name"] == "demo"
+    text = _ramvo("ppo-256").stdout
+    assert "hidden" in text and "256" in text
+    bad = _ramvo("nope")
+    assert bad.returncode == 1 and "valid names" in bad.stderr
