@@ -161,6 +161,8 @@ class RamvoConfig:
                  f"{self.std_max}")
         if not 0 < self.ppo_clip < 1:
             fail(f"ppo_clip={self.ppo_clip} must be in (0, 1)")
+        if self.model == "deepvo" and (self.rl != "none" or self.policy != "center"):
+            fail("model 'deepvo' has no attention: set policy=center, first_location=center, rl=none")
         if self.policy == "center" and self.first_location != "center":
             fail("policy 'center' looks only at the centre: set first_location=center")
         if self.policy != "learned" and self.rl != "none":
@@ -265,6 +267,13 @@ PRESETS: dict[str, RamvoConfig] = {
                 hidden=512, rl="ppo"),
         _preset("ppo-1024", "PPO table: 8 glimpses, PPO policy, 1024 hidden units (16.54M params)",
                 hidden=1024, rl="ppo"),
+        _preset("deepvo", "baseline: DeepVO (FlowNetS encoder + 2 LSTMs of 1000 units) on whole "
+                "frames, trained on pairs", model="deepvo", hidden=1000, glimpses=1, policy="center",
+                first_location="center", rl="none", epochs=100, batch_size=8, lr=1e-4, val_every=5),
+        _preset("deepvo-small", "baseline: DeepVO at 1/4 of the pixels (600x180) with 256 LSTM units, "
+                "for CPU budgets", model="deepvo", hidden=256, glimpses=1, policy="center",
+                first_location="center", rl="none", height=180, width=600, epochs=100, batch_size=8,
+                lr=1e-4, val_every=5),
         _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
                 "supervised warm-up (CPU demo on synthetic data)",
                 hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=3,

@@ -29,6 +29,11 @@ def _meta_model(cfg: RamvoConfig) -> nn.Module:
 def param_counts(cfg: RamvoConfig) -> dict[str, int]:
     """``params``: the paper's count (glimpse + core + regressor, 16,543,494 for H = 1024);
     ``params_total``: with the locator and the baseliner."""
+    if cfg.model == "deepvo":
+        from ramvo.baselines.deepvo import deepvo_param_count
+
+        n = deepvo_param_count(cfg)
+        return {"params": n, "params_total": n}
     model = _meta_model(cfg)
     return {"params": model.paper_param_count(), "params_total": model.total_param_count()}
 
@@ -67,6 +72,10 @@ def macs_by_part(cfg: RamvoConfig) -> dict[str, int]:
 
 def macs_per_pair(cfg: RamvoConfig) -> int:
     """Inference multiply-accumulates per image pair: glimpse, core, locator and regressor."""
+    if cfg.model == "deepvo":
+        from ramvo.baselines.deepvo import deepvo_macs
+
+        return deepvo_macs(cfg)
     parts = macs_by_part(cfg)
     return sum(v for k, v in parts.items() if k != "baseliner")
 
@@ -76,6 +85,8 @@ def data_fraction(cfg: RamvoConfig) -> float:
 
     0.0569 for 8 glimpses of 3 x 32 x 32 on 1200 x 360 (the paper's 5.7 %).
     """
+    if cfg.model == "deepvo":
+        return 1.0
     return cfg.glimpses * cfg.scales * cfg.patch * cfg.patch / (cfg.height * cfg.width)
 
 

@@ -91,6 +91,9 @@ class RamVO(nn.Module):
         self.register_buffer("spread", torch.tensor(spread), persistent=False)  # [T, 2]
         if cfg.init == "he":
             self._he_init()
+        # the patch CNNs keep their weights channels-last, like their activations
+        # (PatchEncoder.forward); after the init, so the initial values do not change
+        self.glimpse.encoders.to(memory_format=torch.channels_last)
 
     def _he_init(self) -> None:
         """Kaiming-normal weights and zero biases for every conv and linear layer.
@@ -150,16 +153,14 @@ class RamVO(nn.Module):
         cfg = self.cfg
         if not torch.jit.is_tracing():  # shapes are symbolic while exporting
             self._check_input(pair)
-        H, W = cfg.height, cfg.width
         B = pair.shape[0]
         learned = cfg.policy == "learned"
-        padded = self.glimpse.sensor.pad(pair)  # [B, 2, H+128, W+128], padded once
         state = self.core.initial_state(pair)
 
         l = self._first_location(pair, deterministic, generator)
         locations, actions, log_probs, baselines, states, means, stds = [l], [], [], [], [], [], []
         for t in range(cfg.glimpses):
-            g = self.glimpse(padded, l, H, W)  # [B, 512]
+            g = self.glimpse.look(pair, l)  # [B, 512]
             h, state = self.core(g, state)  # [B, H]
             if t == cfg.glimpses - 1:
                 break

@@ -140,8 +140,8 @@ def ppo_refine(
         if max_grad_norm > 0 and parameters:
             torch.nn.utils.clip_grad_norm_(parameters, max_grad_norm)
         optimizer.step()
-        logs["ppo_policy"] += float(losses.policy) / updates
-        logs["ppo_value"] += float(losses.value) / updates
-        logs["ppo_entropy"] += float(losses.entropy) / updates
+        logs["ppo_policy"] += float(losses.policy.detach()) / updates
+        logs["ppo_value"] += float(losses.value.detach()) / updates
+        logs["ppo_entropy"] += float(losses.entropy.detach()) / updates
         logs["ppo_clip_fraction"] += losses.clip_fraction / updates
     return logs

@@ -48,4 +48,4 @@ def reinforce_losses(log_probs: Tensor, baselines: Tensor, reward: Tensor) -> Re
     advantage = (target - baselines.detach())
     loss_reinforce = -(log_probs * advantage).sum(dim=1).mean()
     loss_baseline = torch.nn.functional.mse_loss(baselines, target)
-    return ReinforceLosses(loss_reinforce, loss_baseline, float(advantage.mean()))
+    return ReinforceLosses(loss_reinforce, loss_baseline, float(advantage.mean().detach()))

@@ -1,0 +1,71 @@
+"""``ramvo experiment``: run a paper table (configs x seeds) and write its results.
+
+    ramvo experiment --preset table2 --data ROOT --seeds 3 --out DIR [--epochs E] [--set k=v]
+
+Runs are kept in ``DIR/runs`` under their config hash: calling the command again
+skips finished trainings, resumes unfinished ones and reuses cached evaluations.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+PRESETS_HELP = {
+    "table2": "1 centre / 1 random / 4 / 8 / 8 random / 12 glimpses (Table II)",
+    "table3": "PPO with 256, 512, 1024 hidden units (Table III)",
+    "reinforce-vs-ppo": "8 glimpses with REINFORCE against PPO 1024",
+    "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = "presets:\n" + "\n".join(f"  {k:<17} {v}" for k, v in PRESETS_HELP.items())
+    p.add_argument("--preset", required=True, metavar="NAME", help="experiment: " + ", ".join(PRESETS_HELP))
+    p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout")
+    p.add_argument("--split", default=None,
+                   help="paper, shared-subset or synthetic (default: paper for full KITTI, shared-subset "
+                        "for the project's KITTI excerpt, synthetic otherwise)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N", help="train each config with seeds 0..N-1 (default 1)")
+    p.add_argument("--out", required=True, help="experiment folder (runs, predictions, results.*)")
+    p.add_argument("--epochs", type=int, default=None, help="epochs of every config (default: the config's)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field of every config (repeatable), e.g. --set batch_size=32")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--cache", default=None, help="preprocessing cache folder (default: ~/.cache/ramvo)")
+    p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ramvo.experiment import ExperimentOptions, run_experiment
+
+    res = run_experiment(ExperimentOptions(
+        preset=args.preset,
+        data=Path(args.data),
+        out=Path(args.out),
+        seeds=args.seeds,
+        split=args.split,
+        epochs=args.epochs,
+        overrides=tuple(args.overrides),
+        device=args.device,
+        cache_dir=Path(args.cache) if args.cache else None,
+        progress=not args.no_progress,
+        max_batches_per_epoch=args.max_batches,
+    ))
+    print(res.markdown)
+    reused = len(res.runs) - res.trained
+    print(f"{res.preset.name}: {len(res.runs)} runs ({res.trained} trained or resumed, {reused} reused), "
+          f"{len(res.preset.baselines)} baselines, wall time {_duration(res.seconds)}; "
+          f"results in {res.files['md']}, {res.files['csv'].name}, {res.files['json'].name}")
+    return 0
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.1f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"

@@ -1,0 +1,40 @@
+"""``ramvo export``: a checkpoint's model as an ONNX file.
+
+    ramvo export --checkpoint runs/ppo-256/checkpoints/best.pt --onnx ramvo.onnx
+
+The graph is the whole recurrent model in deterministic mode (the glimpse loop
+unrolled, the policy's mean, the first glimpse at the centre): input
+``pair [B, 2, H, W]`` float32 (z-scored frames, any batch size B), outputs
+``pose [B, 6]`` and ``locations [B, T, 2]``. The output folder is checked
+before the export, the file is written atomically, and its outputs are
+compared with PyTorch's before it is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", required=True,
+                        help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
+    parser.add_argument("--onnx", required=True, metavar="FILE", help="the ONNX file to write")
+    parser.add_argument("--no-check", action="store_true",
+                        help="skip comparing the exported graph with PyTorch (needs onnxruntime)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ramvo.fileio import check_output_path
+
+    out = check_output_path(args.onnx, "ONNX file")  # before loading anything
+
+    from ramvo.export import export_onnx
+    from ramvo.predict import Odometry
+
+    vo = Odometry.from_checkpoint(args.checkpoint)
+    cfg = vo.config
+    export_onnx(vo.model, out, check=not args.no_check)
+    size = out.stat().st_size / 1e6
+    print(f"{cfg.name}: wrote {out} ({size:.1f} MB): pair [B, 2, {cfg.height}, {cfg.width}] -> "
+          f"pose [B, 6], locations [B, {cfg.glimpses}, 2]")
+    return 0

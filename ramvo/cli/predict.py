@@ -1,0 +1,82 @@
+"""``ramvo predict``: a trajectory from an image folder or a video."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--checkpoint", required=True,
+                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--images", help="folder of frames (png, jpg, webp), sorted by the number in the name")
+    src.add_argument("--video", help="a video file readable by OpenCV")
+    p.add_argument("--out", required=True, help="output trajectory file")
+    p.add_argument("--format", choices=["kitti", "tum"], default="kitti")
+    p.add_argument("--glimpses-out", default=None, metavar="FILE",
+                   help="also write the glimpse locations (CSV: pair, glimpse, x, y, px, py)")
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--engine", choices=["torch", "onnx"], default="torch")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ramvo.fileio import check_output_path
+
+    out = check_output_path(args.out, "trajectory")
+    gl = check_output_path(args.glimpses_out, "glimpse file") if args.glimpses_out else None
+    if args.batch_size < 1:
+        from ramvo.errors import PredictError
+
+        raise PredictError("--batch-size must be at least 1")
+
+    from ramvo.predict import Odometry, iter_video, video_frame_count
+
+    if args.engine == "onnx":
+        from ramvo.export import OnnxOdometry
+
+        vo = OnnxOdometry.from_checkpoint(args.checkpoint)
+    else:
+        vo = Odometry.from_checkpoint(args.checkpoint, device=args.device)
+    if args.images:
+        from ramvo.data.kitti import read_image_folder
+
+        frames = read_image_folder(Path(args.images))
+        total = len(frames)
+        source = frames
+    else:
+        total = video_frame_count(args.video)
+        source = iter_video(args.video)
+    pred = vo.predict(source, batch_size=args.batch_size, progress=not args.no_progress, total=total)
+
+    from ramvo.trajectory import save_trajectory
+
+    timestamps = None
+    if args.format == "tum":
+        import numpy as np
+
+        timestamps = np.arange(len(pred.poses)) * 0.1
+    save_trajectory(out, pred.poses, args.format, timestamps=timestamps)
+    if gl is not None and pred.locations is not None:
+        write_glimpses(gl, pred.locations, vo.config.height, vo.config.width)
+    print(f"{len(pred.poses)} poses written to {out}")
+    return 0
+
+
+def write_glimpses(path, locations, height: int, width: int) -> None:  # type: ignore[no-untyped-def]
+    """CSV of glimpse locations: normalised (x, y) in [-1, 1] and pixel centres."""
+    from ramvo.fileio import atomic_open
+    from ramvo.model.glimpse import location_to_pixels
+
+    import torch
+
+    px = location_to_pixels(torch.as_tensor(locations), height, width).numpy()
+    with atomic_open(path) as fh:
+        fh.write("pair,glimpse,x,y,px,py\n")
+        for i in range(locations.shape[0]):
+            for t in range(locations.shape[1]):
+                x, y = locations[i, t]
+                fh.write(f"{i},{t},{x:.6f},{y:.6f},{px[i, t, 0]:.1f},{px[i, t, 1]:.1f}\n")

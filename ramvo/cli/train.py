@@ -1,0 +1,52 @@
+"""``ramvo train``: train a config on a dataset split."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", required=True, help="config name (see `ramvo configs`)")
+    p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout")
+    p.add_argument("--split", default="paper", help="split preset: paper, shared-subset, synthetic (default paper)")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
+    p.add_argument("--epochs", type=int, default=None, help="override the config's number of epochs")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field (repeatable), e.g. --set lr=3e-4")
+    p.add_argument("--resume", action="store_true", help="continue the training in --out exactly")
+    p.add_argument("--init-from", default=None, metavar="CKPT",
+                   help="start from the weights of another checkpoint (fine-tuning)")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--cache", default=None, help="preprocessing cache folder (default: ~/.cache/ramvo)")
+    p.add_argument("--deterministic", action="store_true",
+                   help="deterministic algorithms and no loader workers (bit-identical resume)")
+    p.add_argument("--detect-anomaly", action="store_true", help="torch autograd anomaly detection")
+    p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ramvo.configs import get_config
+    from ramvo.train.trainer import TrainOptions, train
+
+    cfg = get_config(args.config, args.overrides)
+    opts = TrainOptions(
+        data=Path(args.data),
+        split=args.split,
+        out=Path(args.out),
+        epochs=args.epochs,
+        resume=args.resume,
+        device=args.device,
+        cache_dir=Path(args.cache) if args.cache else None,
+        progress=not args.no_progress,
+        deterministic=args.deterministic,
+        detect_anomaly=args.detect_anomaly,
+        max_batches_per_epoch=args.max_batches,
+        init_from=Path(args.init_from) if args.init_from else None,
+    )
+    res = train(cfg, opts)
+    print(f"last checkpoint: {res.last_checkpoint}")
+    print(f"best checkpoint: {res.best_checkpoint}")
+    return 0

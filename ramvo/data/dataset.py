@@ -1,0 +1,176 @@
+"""The training dataset: pairs of consecutive cached frames and their relative motion.
+
+Item ``i`` of a :class:`PairDataset` is ``(pair, target)`` where ``pair`` is a
+``float32 [2, H, W]`` tensor of frames ``t`` and ``t+1`` of one sequence,
+z-scored with the training :class:`~ramvo.data.preprocess.ImageStats`, and
+``target`` is the ``float32 [6]`` relative motion ``(roll, pitch, yaw, x, y,
+z)`` of frame ``t+1`` in the camera frame of ``t``, normalised with the
+training :class:`~ramvo.data.targets.TargetStats`. Pairs never straddle two
+sequences. Frames are read from the memory-mapped caches two at a time.
+
+Horizontal flip augmentation
+----------------------------
+With ``flip=True`` each item is mirrored with probability 1/2. Mirroring the
+world through the camera's ``y-z`` plane (``x -> -x``) maps a pose ``T`` to
+``M T M`` with ``M = diag(-1, 1, 1, 1)``, which negates roll, yaw and ``x`` of
+the relative motion and keeps pitch, ``y`` and ``z``. The image such a
+mirrored scene gives in the *same* camera is ``I'(u, v) = I(2 cx - u, v)``.
+A plain ``fliplr`` gives ``I(W - 1 - u, v)`` instead, which equals the
+mirrored-camera image only if the principal point is at the image centre. It
+is not in KITTI (``cx = 607.19`` of 1241 pixels), so the flip here also shifts
+the image horizontally by ``2 cx - (W - 1)`` pixels: about -24.8 pixels at
+1200x360 for the 1241-pixel sequences, -20.8 for the 1226-pixel ones (pixel
+centres at integers, ``cx`` scaled to the cached resolution), with linear
+interpolation for the fractional part. Columns that come from outside the
+source image are 0 after z-scoring (the mean intensity).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Sequence
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ..errors import DataError
+from .cache import CachedSequence
+from .preprocess import ImageStats, normalize
+from .targets import TargetStats, relative_targets
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["FLIP_SIGNS", "PairDataset", "mirror_frames", "stats_from_sequences"]
+
+#: Sign change of ``(roll, pitch, yaw, x, y, z)`` under a horizontal mirror.
+FLIP_SIGNS = np.array([-1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+
+
+def mirror_frames(frames: np.ndarray, cx: float) -> np.ndarray:
+    """Mirror images about the column ``cx``: ``float32 [..., H, W]`` -> same shape.
+
+    ``out[..., v, u] = frames[..., v, 2 cx - u]`` (linear interpolation,
+    0 outside the image): the image a camera with the same intrinsics sees of
+    the world mirrored through its ``y-z`` plane.
+    """
+    h, w = frames.shape[-2:]
+    src = np.ascontiguousarray(frames, dtype=np.float32).reshape(-1, h, w)
+    inverse_map = np.array([[-1.0, 0.0, 2.0 * cx], [0.0, 1.0, 0.0]])
+    out = np.empty_like(src)
+    for k in range(src.shape[0]):
+        out[k] = cv2.warpAffine(
+            src[k], inverse_map, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+        )
+    return out.reshape(frames.shape)
+
+
+class PairDataset(Dataset):
+    """Consecutive frame pairs of cached sequences (see the module docstring).
+
+    Args:
+        sequences: cached sequences; each gives ``len(seq) - 1`` pairs.
+        image_stats: training image statistics for the z-score.
+        target_stats: training target statistics; None for prediction, in
+            which case sequences may lack poses and targets are zeros
+            (``has_targets`` is False).
+        flip: mirror each item with probability 1/2 (training augmentation).
+    """
+
+    def __init__(
+        self,
+        sequences: Sequence[CachedSequence],
+        image_stats: ImageStats,
+        target_stats: TargetStats | None,
+        flip: bool = False,
+    ) -> None:
+        if not sequences:
+            raise DataError("a pair dataset needs at least one sequence")
+        self.sequences = list(sequences)
+        self.image_stats = image_stats
+        self.target_stats = target_stats
+        self.flip = flip
+        self.has_targets = target_stats is not None
+        for seq in self.sequences:
+            if len(seq) < 2:
+                raise DataError(f"sequence {seq.name} has {len(seq)} frame(s); a pair needs at least 2")
+            if self.has_targets and seq.poses is None:
+                raise DataError(
+                    f"sequence {seq.name} has no ground-truth poses ({seq.source}); "
+                    "training and validation need poses/XX.txt"
+                )
+        counts = np.array([len(s) - 1 for s in self.sequences])
+        self._starts = np.concatenate([[0], np.cumsum(counts)])
+        # Unnormalised targets [len(seq) - 1, 6] per sequence (small: 6 numbers a pair).
+        self._raw_targets = [
+            relative_targets(s.poses) if self.has_targets and s.poses is not None else None
+            for s in self.sequences
+        ]
+
+    def __len__(self) -> int:
+        return int(self._starts[-1])
+
+    def locate(self, index: int) -> tuple[int, int]:
+        """``(sequence index, t)`` of pair ``index`` (frames ``t`` and ``t+1``)."""
+        n = len(self)
+        if index < 0:
+            index += n
+        if not 0 <= index < n:
+            raise IndexError(f"pair index {index} out of range for {n} pairs")
+        k = int(np.searchsorted(self._starts, index, side="right")) - 1
+        return k, int(index - self._starts[k])
+
+    def raw_target(self, index: int, flipped: bool = False) -> np.ndarray:
+        """Unnormalised target ``[6]`` float64 of pair ``index`` (zeros without targets)."""
+        k, t = self.locate(index)
+        raw = self._raw_targets[k]
+        if raw is None:
+            return np.zeros(6)
+        return raw[t] * FLIP_SIGNS if flipped else raw[t].copy()
+
+    def item(self, index: int, flipped: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pair ``index``, mirrored if ``flipped``: ``(float32 [2, H, W], float32 [6])``."""
+        k, t = self.locate(index)
+        seq = self.sequences[k]
+        pair = normalize(seq.frames[t : t + 2], self.image_stats)
+        if flipped:
+            pair = mirror_frames(pair, seq.principal_point_x())
+        target = self.raw_target(index, flipped)
+        if self.target_stats is not None:
+            target = self.target_stats.normalize(target)
+        return torch.from_numpy(pair), torch.from_numpy(target.astype(np.float32))
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        flipped = self.flip and bool(torch.rand(()) < 0.5)
+        return self.item(index, flipped)
+
+
+def stats_from_sequences(
+    sequences: Sequence[CachedSequence], stride: int = 10
+) -> tuple[ImageStats, TargetStats]:
+    """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
+
+    Frames are read one at a time (a 256-bin histogram is accumulated), so the
+    caches are never loaded whole. Every sequence needs poses.
+    """
+    if not sequences:
+        raise DataError("statistics need at least one training sequence")
+    if stride < 1:
+        raise DataError(f"stride must be at least 1, got {stride}")
+    hist = np.zeros(256, dtype=np.int64)
+    targets = []
+    for seq in sequences:
+        if seq.poses is None:
+            raise DataError(f"sequence {seq.name} has no ground-truth poses ({seq.source}); it cannot be a training sequence")
+        for t in range(0, len(seq), stride):
+            hist += np.bincount(np.asarray(seq.frames[t]).ravel(), minlength=256)
+        targets.append(relative_targets(seq.poses))
+    values = np.arange(256, dtype=np.float64)
+    count = hist.sum()
+    mean = float((hist * values).sum() / count)
+    var = float((hist * (values - mean) ** 2).sum() / count)
+    if var <= 0:
+        raise DataError("the training frames are all one intensity; image statistics are undefined")
+    return ImageStats(mean=mean, std=var ** 0.5), TargetStats.from_vectors(np.concatenate(targets))

@@ -1,0 +1,87 @@
+"""Regression targets: the relative motion between consecutive frames.
+
+A target is the 6-vector ``(roll, pitch, yaw, x, y, z)`` of
+``inv(T_t) @ T_{t+1}``, i.e. the pose of frame ``t+1`` in the camera frame of
+frame ``t`` (see :mod:`ramvo.geometry` for the Euler convention). The network
+regresses targets normalised per component with the training split's
+:class:`TargetStats`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataError
+from ..geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["TARGET_NAMES", "relative_targets", "integrate_targets", "TargetStats"]
+
+TARGET_NAMES: tuple[str, ...] = ("roll", "pitch", "yaw", "x", "y", "z")
+
+#: A component whose spread is below this is left unscaled (std stored as 1).
+_MIN_STD = 1e-8
+
+
+def relative_targets(poses: np.ndarray) -> np.ndarray:
+    """Targets of an absolute trajectory: poses ``[N, 4, 4]`` -> ``[N-1, 6]`` float64."""
+    return pose_to_vector(relative_poses(poses))
+
+
+def integrate_targets(vectors: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """Chain targets ``[M, 6]`` into absolute poses ``[M+1, 4, 4]`` (first = ``start`` or identity)."""
+    return integrate(vector_to_pose(vectors), start)
+
+
+@dataclass
+class TargetStats:
+    """Per-component mean and std of targets, both ``[6]`` float64."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.mean = np.asarray(self.mean, dtype=np.float64).reshape(-1)
+        self.std = np.asarray(self.std, dtype=np.float64).reshape(-1)
+        if self.mean.shape != (6,) or self.std.shape != (6,):
+            raise DataError(f"target statistics need 6 means and 6 stds, got {self.mean.size} and {self.std.size}")
+        if not (np.all(np.isfinite(self.mean)) and np.all(np.isfinite(self.std)) and np.all(self.std > 0)):
+            raise DataError("target statistics must be finite with positive stds")
+
+    @classmethod
+    def from_vectors(cls, vectors: np.ndarray) -> "TargetStats":
+        """Statistics of targets ``[M, 6]``; a constant component keeps std 1."""
+        v = np.asarray(vectors, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 6 or v.shape[0] == 0:
+            raise DataError(f"target statistics need targets of shape [M>0, 6], got {list(v.shape)}")
+        mean = v.mean(axis=0)
+        std = v.std(axis=0)
+        flat = std < _MIN_STD
+        if np.any(flat):
+            names = ", ".join(n for n, f in zip(TARGET_NAMES, flat) if f)
+            logger.warning("target component(s) %s are constant in the training data; left unscaled", names)
+            std = np.where(flat, 1.0, std)
+        return cls(mean=mean, std=std)
+
+    def normalize(self, vectors: np.ndarray) -> np.ndarray:
+        """``(v - mean) / std`` over the last axis ``[..., 6]``."""
+        return (np.asarray(vectors, dtype=np.float64) - self.mean) / self.std
+
+    def denormalize(self, vectors: np.ndarray) -> np.ndarray:
+        """``v * std + mean`` over the last axis ``[..., 6]``."""
+        return np.asarray(vectors, dtype=np.float64) * self.std + self.mean
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TargetStats":
+        try:
+            return cls(mean=np.asarray(data["mean"], dtype=np.float64), std=np.asarray(data["std"], dtype=np.float64))
+        except (KeyError, TypeError, ValueError):
+            raise DataError(f"target statistics need lists 'mean' and 'std', got {data!r}") from None

@@ -1,0 +1,134 @@
+"""The end-to-end demo: synthetic data -> train -> predict -> evaluate -> plots.
+
+Runs on a CPU laptop with no download: it synthesizes a small KITTI-format
+dataset (two training sequences, one held-out test sequence), trains the
+``demo`` config, predicts the held-out sequence, and compares it with the
+constant-motion baseline (the mean training step straight ahead).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .fileio import atomic_open, check_output_dir
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class DemoResult:
+    out: Path
+    ramvo: dict[str, Any]
+    constant: dict[str, Any]
+    beats_constant: bool
+    seconds: float
+
+
+def _fmt(v: float | None, digits: int = 2) -> str:
+    return "n/a" if v is None else f"{v:.{digits}f}"
+
+
+def run_demo(
+    out: str | Path,
+    frames: int = 300,
+    epochs: int | None = None,
+    seed: int = 0,
+    overrides: tuple[str, ...] = (),
+    progress: bool = True,
+) -> DemoResult:
+    """Run the whole demo in ``out``; see the module docstring."""
+    from .baselines.constant import constant_motion, mean_step_length
+    from .configs import get_config
+    from .data.kitti import read_sequence
+    from .data.preprocess import load_gray, preprocess
+    from .data.synth import synthesize
+    from .geometry import invert
+    from .metrics import evaluate
+    from .plots.glimpses import plot_glimpses, plot_heatmap
+    from .plots.trajectories import plot_trajectories
+    from .predict import Odometry
+    from .train.trainer import TrainOptions, train
+    from .trajectory import write_kitti
+
+    t0 = time.monotonic()
+    out = check_output_dir(out, "demo folder")
+    data = out / "data"
+    train_names, test_name = ["00", "01"], "02"
+    log.info("[1/4] synthesizing %d frames x 3 sequences in %s", frames, data)
+    synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
+
+    cfg = get_config("demo", list(overrides))
+    run = out / "run"
+    log.info("[2/4] training config %r on sequences %s (%s)", cfg.name, " ".join(train_names), run)
+    resume = (run / "checkpoints" / "last.pt").exists()
+    result = train(
+        cfg,
+        TrainOptions(data=data, split="synthetic", out=run, epochs=epochs, resume=resume,
+                     cache_dir=out / "cache", progress=progress, device="cpu"),
+    )
+
+    log.info("[3/4] predicting held-out sequence %s", test_name)
+    vo = Odometry.from_checkpoint(result.best_checkpoint)
+    seq = read_sequence(data, test_name)
+    pred = vo.predict(seq.frames, batch_size=16, progress=progress, total=len(seq.frames))
+    (out / "pred").mkdir(exist_ok=True)
+    write_kitti(out / "pred" / f"{test_name}.txt", pred.poses)
+
+    log.info("[4/4] evaluating against ground truth and constant motion")
+    gt = seq.poses
+    assert gt is not None
+    gt = invert(gt[0])[None] @ gt
+    train_poses = [read_sequence(data, n).poses for n in train_names]
+    const = constant_motion(len(gt), mean_step_length([p for p in train_poses if p is not None]))
+    write_kitti(out / "pred" / f"{test_name}_constant.txt", const)
+    r_model = evaluate(gt, pred.poses).to_dict()
+    r_const = evaluate(gt, const).to_dict()
+
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    plot_trajectories(gt, {"RAM-VO": pred.poses, "constant motion": const}, plots / "trajectory.png",
+                      title=f"synthetic sequence {test_name} (held out)")
+    if pred.locations is not None:
+        first = preprocess(load_gray(seq.frames[0]))
+        plot_glimpses(first, pred.locations[0], plots / "glimpses.png", patch=cfg.patch, scales=cfg.scales,
+                      title=f"{cfg.glimpses} glimpses on frame 0 of sequence {test_name}")
+        plot_heatmap(pred.locations, cfg.height, cfg.width, plots / "heatmap.png", background=first)
+
+    beats = _beats(r_model, r_const)
+    summary = {"ramvo": r_model, "constant_motion": r_const, "beats_constant_motion": beats,
+               "config": cfg.to_dict(), "frames": frames, "seconds": time.monotonic() - t0}
+    with atomic_open(out / "results.json") as fh:
+        json.dump(summary, fh, indent=2, default=float)
+    return DemoResult(out, r_model, r_const, beats, time.monotonic() - t0)
+
+
+def _beats(model: dict[str, Any], const: dict[str, Any]) -> bool:
+    """Better in translation and in rotation (t_rel and r_rel when defined, else RPE)."""
+    if model.get("t_rel") is not None and const.get("t_rel") is not None:
+        return model["t_rel"] < const["t_rel"] and model["r_rel"] < const["r_rel"]
+    return model["rpe_trans"] < const["rpe_trans"] and model["rpe_rot"] < const["rpe_rot"]
+
+
+def format_demo(res: DemoResult) -> str:
+    rows = [("RAM-VO (demo config)", res.ramvo), ("constant motion", res.constant)]
+    lines = [
+        f"{'held-out synthetic sequence':<24} {'t_rel %':>8} {'r_rel deg/100m':>15} {'ATE m':>7} "
+        f"{'RPE m':>7} {'RPE deg':>8}",
+    ]
+    for name, r in rows:
+        lines.append(
+            f"{name:<24} {_fmt(r.get('t_rel')):>8} {_fmt(r.get('r_rel')):>15} {_fmt(r.get('ate')):>7} "
+            f"{_fmt(r.get('rpe_trans'), 3):>7} {_fmt(r.get('rpe_rot'), 3):>8}"
+        )
+    verdict = "beats" if res.beats_constant else "does NOT beat"
+    lines.append(f"RAM-VO {verdict} constant motion in translation and rotation "
+                 f"({res.seconds / 60:.1f} min; plots in {res.out / 'plots'})")
+    return "\n".join(lines)
+
+
+__all__ = ["run_demo", "format_demo", "DemoResult"]

@@ -1,0 +1,336 @@
+"""ONNX export, the onnxruntime engine and the fastest exact inference path.
+
+The exported graph is the whole recurrent model in deterministic mode: the
+glimpse loop unrolled (T glimpses), the learned policy taking its mean, the
+first glimpse at the centre. Input ``pair [B, 2, H, W]`` float32 (z-scored
+frames t and t+1, any batch size B); outputs ``pose [B, 6]`` and
+``locations [B, T, 2]``::
+
+    from ramvo.export import export_onnx, OnnxModel, OnnxOdometry, fast_model
+
+    export_onnx(model, "ramvo.onnx")                    # a file, written atomically
+    engine = OnnxModel.from_model(model)                # the same graph in memory
+    out = engine(pair)                                  # out.pose, out.locations (tensors)
+    vo = OnnxOdometry.from_checkpoint("best.pt")        # Odometry on onnxruntime
+    fast = fast_model(model)                            # the fastest exact engine here
+
+Why onnxruntime: at batch 1 the model is a chain of ~800 small operations
+(14 convolutions on 32 x 32 patches per glimpse, matrix-vector products, the
+LSTM gates). onnxruntime runs those convolutions in a blocked (NCHWc) layout
+with fused ReLUs and a low per-operation cost, 2 to 2.5 times faster than
+PyTorch's eager mode on the same threads, with outputs equal to it within
+1e-6 (see ``benchmarks/README.md`` for the measurements).
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import torch
+import torch.nn as nn
+
+from .errors import ExportError
+from .fileio import atomic_path, check_output_path
+from .predict import Odometry
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .configs import RamvoConfig
+    from .data.preprocess import ImageStats, PreprocessSettings
+    from .data.targets import TargetStats
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "InferenceOutput",
+    "Deterministic",
+    "onnx_bytes",
+    "export_onnx",
+    "OnnxModel",
+    "TorchInference",
+    "fast_model",
+    "max_abs_diff",
+    "OnnxOdometry",
+    "OPSET",
+    "ENGINES",
+]
+
+OPSET = 17
+"""ONNX opset of the exported graph (LayerNormalization is a single node from 17 on)."""
+ENGINES = ("torch", "onnx")
+"""Inference engines: PyTorch eager mode, and onnxruntime on the exported graph."""
+_PROTOBUF_LIMIT = 2 * 1024**3
+"""ONNX files hold their weights in one protobuf message, at most 2 GiB."""
+
+
+class InferenceOutput(NamedTuple):
+    """What an inference engine returns: the fields of :class:`~ramvo.model.ramvo.RamvoOutput`
+    that deterministic prediction uses."""
+
+    pose: torch.Tensor
+    """``[B, 6]`` relative pose (roll, pitch, yaw, x, y, z), in the training targets' units."""
+    locations: torch.Tensor
+    """``[B, T, 2]`` where each glimpse looked, (x, y) in [-1, 1]."""
+
+
+class Deterministic(nn.Module):
+    """``pair [B, 2, H, W]`` -> ``(pose [B, 6], locations [B, T, 2])`` of ``model`` in
+    deterministic mode: the function that is exported."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, pair: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.model(pair, deterministic=True)
+        return out.pose, out.locations
+
+
+def _config_of(model: nn.Module) -> "RamvoConfig":
+    cfg = getattr(model, "cfg", None)
+    if cfg is None:
+        raise ExportError(f"cannot export a {type(model).__name__}: it has no .cfg; "
+                          "export a RamVO (or DeepVO) built from a RamvoConfig")
+    return cfg
+
+
+def _check_size(model: nn.Module) -> None:
+    nbytes = sum(p.numel() * p.element_size() for p in model.parameters())
+    if nbytes >= _PROTOBUF_LIMIT * 0.98:
+        raise ExportError(
+            f"{type(model).__name__} holds {nbytes / 1024**3:.2f} GiB of weights, over the 2 GiB "
+            "an ONNX file can hold in one piece; export a smaller config (e.g. fewer hidden units "
+            "or a smaller image)"
+        )
+
+
+def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
+    """Trace ``model`` in deterministic mode on a CPU float32 copy and write ONNX to ``f``."""
+    import warnings
+
+    cfg = _config_of(model)
+    _check_size(model)
+    was_training = model.training
+    model.eval()
+    example = torch.zeros(batch, 2, cfg.height, cfg.width,
+                          device=next(model.parameters()).device)
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            # the tracer warns about Python ints taken from shapes; the batch axis is
+            # declared dynamic below and every other shape is fixed by the config
+            warnings.simplefilter("ignore")
+            torch.onnx.export(
+                Deterministic(model),
+                (example,),
+                f,
+                input_names=["pair"],
+                output_names=["pose", "locations"],
+                dynamic_axes={"pair": {0: "batch"}, "pose": {0: "batch"},
+                              "locations": {0: "batch"}},
+                opset_version=OPSET,
+                do_constant_folding=True,
+                dynamo=False,
+            )
+    except ExportError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the exporter raises many types
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ExportError(f"ONNX export of config {cfg.name!r} failed: {first}") from None
+    finally:
+        model.train(was_training)
+
+
+def onnx_bytes(model: nn.Module) -> bytes:
+    """The exported ONNX graph of ``model`` (deterministic mode, dynamic batch) as bytes."""
+    buf = io.BytesIO()
+    _export(model, buf)
+    return buf.getvalue()
+
+
+def export_onnx(model: nn.Module, path: str | os.PathLike[str], check: bool = True) -> Path:
+    """Write ``model`` as ONNX to ``path`` atomically; return the path.
+
+    The output folder is checked before the (slow) export. With ``check``, the
+    file is loaded back with onnxruntime (when installed) and its outputs
+    compared with PyTorch's on one random pair; a difference above 1e-4 is an
+    :class:`ExportError` and no file is written.
+    """
+    target = check_output_path(path, "ONNX file")
+    data = onnx_bytes(model)
+    if check:
+        try:
+            engine = OnnxModel(data, _config_of(model))
+        except ImportError:
+            log.info("onnxruntime is not installed: %s is not checked", target)
+        else:
+            diff = max_abs_diff(engine, model)
+            if diff > 1e-4:
+                raise ExportError(f"the exported graph differs from PyTorch by {diff:.2e} "
+                                  f"(more than 1e-4); {target} was not written")
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data)
+    return target
+
+
+def _ort() -> Any:
+    try:
+        import onnxruntime
+    except ImportError:
+        raise ImportError("onnxruntime is not installed; pip install onnxruntime, "
+                          "or use the torch engine") from None
+    return onnxruntime
+
+
+class OnnxModel(nn.Module):
+    """An exported RAM-VO run by onnxruntime (CPU), called like the model in deterministic mode.
+
+    ``engine(pair)`` with ``pair [B, 2, H, W]`` (a tensor or a float32 array)
+    returns :class:`InferenceOutput` tensors. It has no parameters, so
+    ``.to("cpu")`` and ``.eval()`` are no-ops and it can stand in for the model
+    inside :class:`ramvo.predict.Odometry`.
+
+    Args:
+        source: ONNX bytes or the path of an ``.onnx`` file.
+        config: the config it was exported from (input size, glimpses).
+        threads: onnxruntime intra-op threads; default ``torch.get_num_threads()``.
+    """
+
+    def __init__(self, source: bytes | str | os.PathLike[str], config: "RamvoConfig",
+                 threads: int | None = None) -> None:
+        super().__init__()
+        ort = _ort()
+        self.cfg = config
+        self.threads = int(threads or torch.get_num_threads())
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = self.threads
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.log_severity_level = 3  # errors only
+        model = source if isinstance(source, bytes) else str(source)
+        try:
+            self.session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types
+            where = "" if isinstance(source, bytes) else f" {source}"
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ExportError(f"onnxruntime cannot load the ONNX model{where}: {first}") from None
+
+    @classmethod
+    def from_model(cls, model: nn.Module, threads: int | None = None) -> "OnnxModel":
+        """Export ``model`` in memory and load it into onnxruntime."""
+        _ort()  # fail before the export when onnxruntime is missing
+        return cls(onnx_bytes(model), _config_of(model), threads)
+
+    def forward(self, pair: Any, deterministic: bool = True,
+                generator: torch.Generator | None = None) -> InferenceOutput:
+        """``pair [B, 2, H, W]`` -> :class:`InferenceOutput`; only deterministic mode exists."""
+        import numpy as np
+
+        if not deterministic:
+            raise ExportError("the ONNX model is the deterministic policy only; "
+                              "call it with deterministic=True or use the PyTorch model")
+        cfg = self.cfg
+        if isinstance(pair, torch.Tensor):
+            pair = pair.detach().to("cpu", torch.float32).numpy()
+        x = np.ascontiguousarray(pair, dtype=np.float32)
+        if x.ndim != 4 or x.shape[1:] != (2, cfg.height, cfg.width):
+            raise ExportError(f"the ONNX model expects image pairs [B, 2, {cfg.height}, "
+                              f"{cfg.width}], got {list(x.shape)}")
+        pose, locations = self.session.run(None, {"pair": x})
+        return InferenceOutput(torch.from_numpy(pose), torch.from_numpy(locations))
+
+
+class TorchInference(nn.Module):
+    """The PyTorch model in deterministic mode under ``torch.inference_mode``.
+
+    The engine used where onnxruntime is missing; returns :class:`InferenceOutput`.
+    """
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model.eval()
+        self.cfg = _config_of(model)
+
+    def forward(self, pair: torch.Tensor, deterministic: bool = True,
+                generator: torch.Generator | None = None) -> InferenceOutput:
+        with torch.inference_mode():
+            out = self.model(pair, deterministic=deterministic, generator=generator)
+        return InferenceOutput(out.pose, out.locations)
+
+
+def fast_model(model: nn.Module, engine: str = "auto", threads: int | None = None) -> nn.Module:
+    """The fastest exact inference engine for ``model`` (deterministic mode).
+
+    ``engine``: "onnx" (onnxruntime on the exported graph), "torch" (eager
+    PyTorch under inference mode) or "auto": onnx when onnxruntime is installed
+    and the model can be exported, else torch. Both return
+    :class:`InferenceOutput` and agree with the eager model to 1e-5.
+    """
+    if engine not in ("auto", *ENGINES):
+        raise ExportError(f"unknown engine {engine!r}; choose auto, {', '.join(ENGINES)}")
+    if engine == "torch":
+        return TorchInference(model)
+    if engine == "auto":
+        try:
+            _ort()
+            return OnnxModel.from_model(model, threads)
+        except (ImportError, ExportError) as exc:
+            log.info("onnx engine unavailable (%s); using PyTorch", exc)
+            return TorchInference(model)
+    try:
+        return OnnxModel.from_model(model, threads)
+    except ImportError as exc:
+        raise ExportError(str(exc)) from None
+
+
+def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None = None,
+                 batch: int = 2, seed: int = 0) -> float:
+    """Largest absolute difference of ``pose`` and ``locations`` between an engine and the
+    eager ``model`` (deterministic), on ``pair`` or on ``batch`` random pairs."""
+    cfg = _config_of(model)
+    if pair is None:
+        g = torch.Generator().manual_seed(seed)
+        pair = torch.randn(batch, 2, cfg.height, cfg.width, generator=g)
+    was_training = model.training
+    model.eval()
+    try:
+        with torch.inference_mode():
+            ref = model(pair, deterministic=True)
+            out = engine(pair, deterministic=True)
+    finally:
+        model.train(was_training)
+    diffs = [float((a.double() - b.double()).abs().max()) if a.numel() else 0.0
+             for a, b in ((out.pose, ref.pose), (out.locations, ref.locations))]
+    return max(diffs)
+
+
+class OnnxOdometry(Odometry):
+    """:class:`ramvo.predict.Odometry` on onnxruntime: same preprocessing, same API.
+
+    ``OnnxOdometry.from_checkpoint(path)`` loads the checkpoint, exports its
+    model in memory and runs it with onnxruntime (CPU only). A model that is
+    already an :class:`OnnxModel` is used as it is.
+    """
+
+    def __init__(
+        self,
+        model: nn.Module,
+        config: "RamvoConfig",
+        image_stats: "ImageStats",
+        target_stats: "TargetStats",
+        settings: "PreprocessSettings | None" = None,
+        device: str | torch.device = "cpu",
+        threads: int | None = None,
+    ) -> None:
+        if torch.device(device).type != "cpu":
+            raise ExportError(f"the onnx engine runs on the CPU only, not on {device}; "
+                              "use --engine torch for a GPU")
+        if not isinstance(model, OnnxModel):
+            try:
+                model = OnnxModel.from_model(model.to("cpu"), threads)
+            except ImportError as exc:
+                raise ExportError(str(exc)) from None
+        super().__init__(model, config, image_stats, target_stats, settings, "cpu")

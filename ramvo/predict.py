@@ -1,0 +1,292 @@
+"""Prediction: frames in, an absolute trajectory out.
+
+:class:`Odometry` wraps a trained checkpoint with the training statistics it
+was saved with (image z-score, target normalisation) and the preprocessing
+settings, so that any frames (an image folder, a video, a live camera) are
+treated exactly like the training data::
+
+    from ramvo import Odometry
+    vo = Odometry.from_pretrained("kitti-subset")
+    poses = vo.predict(frames)          # [N, 4, 4], poses[0] = identity
+    for frame in camera:                # streaming
+        pose = vo.step(frame)           # current camera-to-world pose
+
+N frames give N poses; the first is the identity. The policy is deterministic
+(its mean; the first glimpse at the centre) so predictions are repeatable.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+import torch
+
+from .configs import RamvoConfig
+from .data.preprocess import ImageStats, PreprocessSettings, load_gray, normalize, preprocess
+from .data.targets import TargetStats
+from .errors import CheckpointError, PredictError
+from .geometry import vector_to_pose
+
+log = logging.getLogger(__name__)
+
+#: Checkpoints shipped inside the package (``ramvo/weights/NAME.pt``).
+PRETRAINED = ("kitti-subset",)
+
+
+def pretrained_path(name: str) -> Path:
+    """Path of a bundled checkpoint; a clear error for unknown names."""
+    if name not in PRETRAINED:
+        raise CheckpointError(f"unknown pretrained model {name!r}; available: {', '.join(PRETRAINED)}")
+    path = Path(str(resources.files("ramvo") / "weights" / f"{name}.pt"))
+    if not path.exists():
+        raise CheckpointError(f"the bundled weights {name!r} are missing from this install ({path})")
+    return path
+
+
+def resolve_checkpoint(spec: str | os.PathLike[str]) -> Path:
+    """A bundled name (``kitti-subset``) or a path to a ``.pt`` file."""
+    s = str(spec)
+    if s in PRETRAINED:
+        return pretrained_path(s)
+    return Path(s)
+
+
+@dataclass
+class Prediction:
+    """Output of :meth:`Odometry.predict`.
+
+    poses: ``[N, 4, 4]`` absolute camera-to-world poses, ``poses[0] = I``.
+    relative: ``[N-1, 6]`` (roll, pitch, yaw, x, y, z) between consecutive frames.
+    locations: ``[N-1, T, 2]`` glimpse locations in [-1, 1] (x, y), or None.
+    """
+
+    poses: np.ndarray
+    relative: np.ndarray
+    locations: np.ndarray | None
+
+
+def to_gray(frame: np.ndarray | str | os.PathLike[str], where: str = "") -> np.ndarray:
+    """Decode a path or convert an array (gray, BGR, BGRA) to ``uint8 [H, W]``."""
+    import cv2
+
+    if isinstance(frame, (str, os.PathLike)):
+        return load_gray(frame)
+    arr = np.asarray(frame)
+    if arr.ndim == 3 and arr.shape[2] in (3, 4):
+        arr = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    if arr.ndim != 2:
+        raise PredictError(f"frame {where or ''} has shape {list(arr.shape)}; expected [H, W] or [H, W, 3]".replace("  ", " "))
+    if arr.dtype != np.uint8:
+        if np.issubdtype(arr.dtype, np.floating) and arr.max(initial=0) <= 1.0:
+            arr = arr * 255.0
+        arr = np.clip(arr, 0, 255).astype(np.uint8)
+    return arr
+
+
+@torch.no_grad()
+def predict_dataset(
+    model: torch.nn.Module,
+    dataset: Any,
+    target_stats: TargetStats,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+) -> tuple[np.ndarray, float | None]:
+    """Run ``model`` deterministically over a :class:`PairDataset`.
+
+    Returns the denormalised relative vectors ``[M, 6]`` (float64) and the mean
+    normalised supervised loss (None if the dataset has no targets).
+    """
+    from torch.utils.data import DataLoader
+
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
+    outs, losses = [], []
+    for pair, target in loader:
+        out = model(pair.to(device), deterministic=True)
+        outs.append(out.pose.double().cpu())
+        if getattr(dataset, "has_targets", True):
+            losses.append(float(((out.pose.cpu() - target) ** 2).mean()) * len(pair))
+    pred = torch.cat(outs).numpy()
+    loss = sum(losses) / len(dataset) if losses else None
+    return target_stats.denormalize(pred), loss
+
+
+class Odometry:
+    """A trained RAM-VO model ready to turn frames into poses."""
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        config: RamvoConfig,
+        image_stats: ImageStats,
+        target_stats: TargetStats,
+        settings: PreprocessSettings | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.model = model.to(device).eval()
+        self.config = config
+        self.image_stats = image_stats
+        self.target_stats = target_stats
+        self.settings = settings or PreprocessSettings(width=config.width, height=config.height)
+        self.device = torch.device(device)
+        self.reset()
+
+    # ------------------------------------------------------------------ load
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu") -> "Odometry":
+        from .model.factory import build_model
+        from .train.checkpoint import load_checkpoint
+
+        path = resolve_checkpoint(path)
+        state = load_checkpoint(path)
+        try:
+            config = RamvoConfig.from_dict(state["config"])
+        except Exception as exc:  # noqa: BLE001 - any config problem is a bad checkpoint
+            raise CheckpointError(f"checkpoint {path} holds an invalid config: {exc}") from None
+        model = build_model(config)
+        try:
+            model.load_state_dict(state["model"], strict=True)
+        except RuntimeError as exc:
+            first = str(exc).splitlines()
+            detail = first[1].strip() if len(first) > 1 else first[0]
+            raise CheckpointError(
+                f"checkpoint {path}: weights do not match its config {config.name!r} ({detail})"
+            ) from None
+        settings = None
+        if "preprocess" in state:
+            settings = PreprocessSettings.from_dict(state["preprocess"])
+        return cls(
+            model,
+            config,
+            ImageStats.from_dict(state["image_stats"]),
+            TargetStats.from_dict(state["target_stats"]),
+            settings,
+            device,
+        )
+
+    @classmethod
+    def from_pretrained(cls, name: str = "kitti-subset", device: str = "cpu") -> "Odometry":
+        return cls.from_checkpoint(pretrained_path(name), device)
+
+    # ------------------------------------------------------------- internals
+    def _prepare(self, frame: np.ndarray | str | os.PathLike[str], index: int) -> np.ndarray:
+        where = str(frame) if isinstance(frame, (str, os.PathLike)) else f"#{index}"
+        gray = to_gray(frame, where)
+        if self._shape is None:
+            self._shape = gray.shape
+        elif gray.shape != self._shape:
+            raise PredictError(
+                f"frame {where} is {gray.shape[1]}x{gray.shape[0]} but the first frame was "
+                f"{self._shape[1]}x{self._shape[0]}; all frames of a sequence must have one size"
+            )
+        return normalize(preprocess(gray, self.settings), self.image_stats)
+
+    @torch.no_grad()
+    def _run(self, pairs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        batch = torch.from_numpy(np.stack(pairs)).to(self.device)
+        out = self.model(batch, deterministic=True)
+        vec = self.target_stats.denormalize(out.pose.double().cpu().numpy())
+        loc = out.locations.cpu().numpy() if getattr(out, "locations", None) is not None else None
+        return vec, loc
+
+    def reset(self) -> None:
+        """Forget the streaming state (previous frame and current pose)."""
+        self._prev: np.ndarray | None = None
+        self._pose = np.eye(4)
+        self._shape: tuple[int, ...] | None = None
+        self._count = 0
+
+    # -------------------------------------------------------------- public
+    def predict(
+        self,
+        frames: Iterable[np.ndarray | str | os.PathLike[str]],
+        batch_size: int = 8,
+        progress: bool = False,
+        total: int | None = None,
+    ) -> Prediction:
+        """Poses for a whole sequence of frames (paths or arrays); see :class:`Prediction`."""
+        from tqdm import tqdm
+
+        from .geometry import integrate
+
+        self.reset()
+        vectors: list[np.ndarray] = []
+        locations: list[np.ndarray] = []
+        pending: list[np.ndarray] = []
+        prev: np.ndarray | None = None
+        n = 0
+        bar = tqdm(total=total, disable=not progress, unit="frame", desc="predict")
+        with bar:
+            for i, frame in enumerate(frames):
+                cur = self._prepare(frame, i)
+                n += 1
+                if prev is not None:
+                    pending.append(np.stack([prev, cur]))
+                prev = cur
+                if len(pending) == batch_size:
+                    v, l = self._run(pending)
+                    vectors.append(v)
+                    if l is not None:
+                        locations.append(l)
+                    pending = []
+                bar.update(1)
+            if pending:
+                v, l = self._run(pending)
+                vectors.append(v)
+                if l is not None:
+                    locations.append(l)
+        if n < 2:
+            raise PredictError(f"need at least 2 frames to estimate motion, got {n}")
+        rel = np.concatenate(vectors)
+        poses = integrate(vector_to_pose(rel))
+        locs = np.concatenate(locations) if locations else None
+        self.reset()
+        return Prediction(poses, rel, locs)
+
+    def step(self, frame: np.ndarray | str | os.PathLike[str]) -> np.ndarray:
+        """Feed one frame; return the current absolute pose ``[4, 4]`` (identity for the first)."""
+        cur = self._prepare(frame, self._count)
+        self._count += 1
+        if self._prev is not None:
+            vec, _ = self._run([np.stack([self._prev, cur])])
+            self._pose = self._pose @ vector_to_pose(vec[0])
+        self._prev = cur
+        return self._pose.copy()
+
+
+def iter_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
+    """Frames of a video file as grayscale arrays (OpenCV)."""
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise PredictError(f"video {p} does not exist")
+    cap = cv2.VideoCapture(str(p))
+    if not cap.isOpened():
+        raise PredictError(f"cannot open video {p} (unsupported format or not a video)")
+    try:
+        first = True
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                if first:
+                    raise PredictError(f"video {p} has no decodable frame")
+                break
+            first = False
+            yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+    finally:
+        cap.release()
+
+
+def video_frame_count(path: str | os.PathLike[str]) -> int | None:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+    cap.release()
+    return n or None

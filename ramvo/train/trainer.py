@@ -1,0 +1,540 @@
+"""The hybrid RAM-VO trainer (paper section IV).
+
+Per supervised batch:
+
+1. forward with a stochastic policy: pose, sampled locations, log-probs, baselines;
+2. supervised loss ``L = MSE(translation) + k MSE(rotation)`` on normalised targets,
+   reward ``R = 1 / (1 + L)`` per sample (detached);
+3. one backward of ``L.mean()`` (glimpse network, core, regressor) plus, once the
+   curriculum switches RL on, the REINFORCE and baseline losses (locator and
+   baseliner; the detached states and locations keep the two graphs apart);
+4. for PPO, the batch goes to the replay memory and the locator/critic are
+   refined ``ppo_updates`` times on it (the paper's 20:1).
+
+Run folder layout::
+
+    RUN/config.json            the config, seen whole
+    RUN/checkpoints/last.pt    written every epoch, every few minutes and on Ctrl-C
+    RUN/checkpoints/best.pt    best validation metric so far
+    RUN/history.jsonl          one JSON line per epoch (losses, reward, std, val metrics)
+    RUN/tb/                    TensorBoard logs
+    RUN/val/XX.txt             latest validation trajectories (KITTI format)
+
+Resuming (``resume=True``) restores model, both optimizers, the PPO memory, the
+RNG states and the position inside the epoch; the data order of an epoch is a
+pure function of (seed, epoch), so a resumed run sees the same batches.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import signal
+import time
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from ..configs import RamvoConfig
+from ..errors import TrainError
+from ..fileio import atomic_open, check_output_dir
+from . import distributed as D
+from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from .ppo import PPOMemory, ppo_refine
+from .reinforce import reinforce_losses, reward_from_loss
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainOptions:
+    """How to run a training (the what is the :class:`RamvoConfig`)."""
+
+    data: Path
+    split: str
+    out: Path
+    epochs: int | None = None  # overrides config.epochs
+    resume: bool = False
+    device: str = "auto"  # auto | cpu | cuda
+    cache_dir: Path | None = None
+    progress: bool = True
+    deterministic: bool = False
+    detect_anomaly: bool = False
+    checkpoint_seconds: float = 120.0
+    max_batches_per_epoch: int | None = None  # for smoke tests
+    init_from: Path | None = None  # start from another checkpoint's weights (fine-tuning)
+    on_epoch_end: Callable[[dict[str, Any]], None] | None = None
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    last_checkpoint: Path
+    best_checkpoint: Path
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TrainError("--device cuda asked but no CUDA GPU is available; use --device cpu or auto")
+    if name not in ("cpu", "cuda"):
+        raise TrainError(f"unknown device {name!r}; use auto, cpu or cuda")
+    return torch.device(name)
+
+
+def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Tensor, Tensor, Tensor]:
+    """Per-sample ``L = MSE(xyz) + k MSE(rpy)``. ``[B,6], [B,6] -> ([B], [B], [B])``.
+
+    Returns (L, translation part, rotation part).
+    """
+    err = (pred - target) ** 2
+    rot = err[:, :3].mean(dim=1)
+    trans = err[:, 3:].mean(dim=1)
+    return trans + rot_weight * rot, trans, rot
+
+
+class _Forward(torch.nn.Module):
+    """Wraps the model so DDP sees a plain tuple of tensors."""
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
+        out = self.model(pair)
+        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds
+
+
+def epoch_order(n: int, seed: int, epoch: int) -> Tensor:
+    """The permutation of sample indices for ``epoch``: a pure function of (seed, epoch)."""
+    g = torch.Generator().manual_seed(int(seed) * 100_003 + int(epoch))
+    return torch.randperm(n, generator=g)
+
+
+class Trainer:
+    """Trains one config on one split; see the module docstring."""
+
+    def __init__(self, config: RamvoConfig, options: TrainOptions) -> None:
+        self.cfg = config
+        self.opt = options
+        self.device = resolve_device(options.device)
+        self.dist = D.setup(self.device)
+        self.run_dir = Path(options.out)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.epochs = int(options.epochs if options.epochs is not None else config.epochs)
+        if self.epochs < 1:
+            raise TrainError(f"--epochs must be at least 1 (got {self.epochs})")
+        self.history: list[dict[str, Any]] = []
+        self.epoch = 0
+        self.batch = 0
+        self.step = 0
+        self.best: dict[str, Any] = {"metric": "", "value": None, "epoch": -1}
+        self._writer: Any = None
+        self._last_save = time.monotonic()
+
+    # ------------------------------------------------------------------ setup
+    def _prepare_run_dir(self) -> None:
+        last = self.ckpt_dir / "last.pt"
+        if self.run_dir.exists() and any(self.run_dir.iterdir()) and not self.opt.resume:
+            if last.exists():
+                raise TrainError(
+                    f"run folder {self.run_dir} already has a training; pass --resume to continue it "
+                    "or choose another --out"
+                )
+        if self.opt.resume and not last.exists():
+            raise TrainError(f"--resume: no checkpoint at {last}; start without --resume")
+        if self.dist.is_main:
+            check_output_dir(self.run_dir, "run folder")
+            self.ckpt_dir.mkdir(exist_ok=True)
+
+    def _load_data(self) -> None:
+        from ..data.cache import build_cache
+        from ..data.dataset import PairDataset, stats_from_sequences
+        from ..data.preprocess import PreprocessSettings
+        from ..data.splits import get_split
+
+        split = get_split(self.opt.split, self.opt.data)
+        self.split = split
+        progress = self.opt.progress and self.dist.is_main
+
+        self.settings = PreprocessSettings(width=self.cfg.width, height=self.cfg.height)
+
+        def cached(names: list[str]) -> list[Any]:
+            return [
+                build_cache(self.opt.data, n, cache_dir=self.opt.cache_dir, settings=self.settings,
+                            progress=progress)
+                for n in names
+            ]
+
+        self.train_seqs = cached(split.train)
+        self.val_seqs = cached([n for n in split.val])
+        for s in self.train_seqs:
+            if s.poses is None:
+                raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
+        self.image_stats, self.target_stats = stats_from_sequences(self.train_seqs)
+        self.train_set = PairDataset(
+            self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment
+        )
+        self.val_sets = {
+            s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
+        }
+        if len(self.train_set) == 0:
+            raise TrainError("the training split has no frame pairs")
+
+    def _build(self) -> None:
+        from ..model.factory import build_model
+
+        torch.manual_seed(self.cfg.seed)
+        np.random.seed(self.cfg.seed % (2**32))
+        self.model = build_model(self.cfg).to(self.device)
+        if self.opt.init_from is not None:
+            state = load_checkpoint(self.opt.init_from)
+            try:
+                self.model.load_state_dict(state["model"], strict=True)
+            except RuntimeError as exc:
+                raise TrainError(
+                    f"--init-from {self.opt.init_from}: weights do not fit config {self.cfg.name} "
+                    f"({str(exc).splitlines()[0]})"
+                ) from None
+        sup_params = list(self.model.supervised_parameters())
+        pol_params = list(self.model.policy_parameters())
+        self.sup_params, self.pol_params = sup_params, pol_params
+        self.opt_sup = torch.optim.Adam(sup_params, lr=self.cfg.lr)
+        locator = [p for n, p in self.model.named_parameters() if n.startswith("locator.")]
+        baseliner = [p for n, p in self.model.named_parameters() if n.startswith("baseliner.")]
+        groups = []
+        if locator:
+            groups.append({"params": locator, "lr": self.cfg.rl_lr})
+        if baseliner:
+            groups.append({"params": baseliner, "lr": self.cfg.lr})
+        self.opt_rl = torch.optim.Adam(groups) if groups else None
+        self.memory = PPOMemory(capacity=max(1, self.cfg.ppo_memory))
+        self.forward = _Forward(self.model)
+        if self.dist.enabled:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+
+            ids = [self.dist.local_rank] if self.device.type == "cuda" else None
+            self.forward = DDP(self.forward, device_ids=ids, find_unused_parameters=True)
+
+    def _restore(self) -> None:
+        state = load_checkpoint(self.ckpt_dir / "last.pt", map_location=str(self.device))
+        saved_cfg = state["config"]
+        if saved_cfg != self.cfg.to_dict():
+            diff = sorted(k for k in set(saved_cfg) | set(self.cfg.to_dict()) if saved_cfg.get(k) != self.cfg.to_dict().get(k))
+            raise TrainError(
+                f"--resume: the run in {self.run_dir} was started with another config (differs in: "
+                f"{', '.join(diff)}); resume with the same --config/--set or use another --out"
+            )
+        self.model.load_state_dict(state["model"])
+        self.opt_sup.load_state_dict(state["opt_sup"])
+        if self.opt_rl is not None and state.get("opt_rl") is not None:
+            self.opt_rl.load_state_dict(state["opt_rl"])
+        if state.get("ppo_memory"):
+            self.memory.load_state_dict(state["ppo_memory"])
+        self.epoch = int(state["epoch"])
+        self.batch = int(state["batch"])
+        self.step = int(state["step"])
+        self.best = dict(state["best"])
+        self.history = list(state.get("history", []))
+        set_rng_state(state["rng"])
+        log.info("resumed %s at epoch %d, batch %d", self.run_dir, self.epoch, self.batch)
+
+    # ------------------------------------------------------------ checkpoints
+    def state(self) -> dict[str, Any]:
+        return {
+            "config": self.cfg.to_dict(),
+            "model": self.model.state_dict(),
+            "opt_sup": self.opt_sup.state_dict(),
+            "opt_rl": self.opt_rl.state_dict() if self.opt_rl is not None else None,
+            "ppo_memory": self.memory.state_dict(),
+            "image_stats": self.image_stats.to_dict(),
+            "target_stats": self.target_stats.to_dict(),
+            "epoch": self.epoch,
+            "batch": self.batch,
+            "step": self.step,
+            "best": dict(self.best),
+            "rng": rng_state(),
+            "history": list(self.history),
+            "split": self.opt.split,
+            "preprocess": self.settings.to_dict(),
+        }
+
+    def save(self, name: str = "last.pt") -> Path:
+        path = self.ckpt_dir / name
+        if self.dist.is_main:
+            save_checkpoint(path, self.state())
+        self._last_save = time.monotonic()
+        return path
+
+    # ------------------------------------------------------------------ train
+    def rl_active(self) -> bool:
+        cfg = self.cfg
+        return cfg.rl != "none" and cfg.policy == "learned" and cfg.glimpses > 1 and self.epoch >= cfg.rl_start_epoch
+
+    def _batches(self) -> list[Tensor]:
+        order = epoch_order(len(self.train_set), self.cfg.seed, self.epoch)
+        mine = order[self.dist.rank :: self.dist.world_size]
+        bs = self.cfg.batch_size
+        batches = [mine[i : i + bs] for i in range(0, len(mine), bs)]
+        if self.opt.max_batches_per_epoch is not None:
+            batches = batches[: self.opt.max_batches_per_epoch]
+        return batches
+
+    def _loader(self, batches: list[Tensor]) -> Any:
+        from torch.utils.data import DataLoader
+
+        workers = 0 if self.opt.deterministic else self.cfg.num_workers
+        return DataLoader(
+            self.train_set,
+            batch_sampler=[b.tolist() for b in batches],
+            num_workers=workers,
+            generator=torch.Generator().manual_seed(self.cfg.seed + self.epoch),
+            persistent_workers=False,
+        )
+
+    def train_step(self, pair: Tensor, target: Tensor) -> dict[str, float]:
+        cfg = self.cfg
+        pair = pair.to(self.device, non_blocking=True)
+        target = target.to(self.device, non_blocking=True)
+        pose, log_probs, baselines, states, actions, stds = self.forward(pair)
+        per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
+        loss_sup = per_sample.mean()
+        reward = reward_from_loss(per_sample)
+        rl_on = self.rl_active() and log_probs.numel() > 0 and self.opt_rl is not None
+        total = loss_sup
+        logs: dict[str, float] = {}
+        if rl_on and cfg.rl == "reinforce":
+            rl = reinforce_losses(log_probs, baselines, reward)
+            total = total + rl.reinforce + rl.baseline
+            logs.update(loss_reinforce=float(rl.reinforce.detach()), loss_baseline=float(rl.baseline.detach()))
+        elif log_probs.numel() > 0:
+            # keep the locator/baseliner in the graph (DDP) without changing them
+            total = total + 0.0 * (log_probs.sum() + baselines.sum())
+        if not torch.isfinite(loss_sup):
+            raise TrainError(
+                f"non-finite loss ({float(loss_sup)}) at epoch {self.epoch} batch {self.batch} (step {self.step}); "
+                f"the last good checkpoint is kept in {self.ckpt_dir}; try a lower --set lr=..., "
+                "--set grad_clip=1.0, or --detect-anomaly to find the operation"
+            )
+        self.opt_sup.zero_grad(set_to_none=True)
+        if self.opt_rl is not None:
+            self.opt_rl.zero_grad(set_to_none=True)
+        total.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.sup_params, cfg.grad_clip)
+            if self.pol_params:
+                torch.nn.utils.clip_grad_norm_(self.pol_params, cfg.grad_clip)
+        self.opt_sup.step()
+        if rl_on and cfg.rl == "reinforce":
+            self.opt_rl.step()
+        if rl_on and cfg.rl == "ppo":
+            core = self.model
+            self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward)
+            logs.update(
+                ppo_refine(
+                    self.memory,
+                    core.locator.distribution,
+                    lambda s: core.baseliner(s),
+                    self.opt_rl,
+                    cfg.ppo_updates,
+                    clip=cfg.ppo_clip,
+                    entropy_coef=cfg.entropy_coef,
+                    grad_hook=lambda: D.all_reduce_grads(self.pol_params, self.dist),
+                    max_grad_norm=cfg.grad_clip,
+                    parameters=self.pol_params,
+                )
+            )
+        self.step += 1
+        logs.update(
+            loss=float(loss_sup.detach()),
+            loss_trans=float(l_trans.mean().detach()),
+            loss_rot=float(l_rot.mean().detach()),
+            reward=float(reward.mean()),
+        )
+        if stds.numel() > 0:
+            logs["policy_std"] = float(stds.mean().detach())
+        return logs
+
+    def train_epoch(self) -> dict[str, float]:
+        from tqdm import tqdm
+
+        self.model.train()
+        batches = self._batches()
+        start = self.batch
+        sums: dict[str, float] = {}
+        count = 0
+        loader = self._loader(batches[start:])
+        bar = tqdm(
+            total=len(batches),
+            initial=start,
+            desc=f"epoch {self.epoch + 1}/{self.epochs}",
+            disable=not (self.opt.progress and self.dist.is_main),
+            unit="batch",
+            leave=False,
+        )
+        anomaly = torch.autograd.detect_anomaly() if self.opt.detect_anomaly else nullcontext()
+        with anomaly, bar:
+            for pair, target in loader:
+                logs = self.train_step(pair, target)
+                self.batch += 1
+                count += 1
+                for k, v in logs.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                bar.update(1)
+                bar.set_postfix(loss=f"{logs['loss']:.4f}", R=f"{logs['reward']:.3f}")
+                if self._writer is not None and self.step % 10 == 0:
+                    for k, v in logs.items():
+                        self._writer.add_scalar(f"train_step/{k}", v, self.step)
+                if time.monotonic() - self._last_save > self.opt.checkpoint_seconds:
+                    self.save()
+        means = {k: D.all_reduce_mean(v / max(count, 1), self.dist) for k, v in sums.items()}
+        return means
+
+    # ------------------------------------------------------------- validation
+    @torch.no_grad()
+    def validate(self) -> dict[str, Any]:
+        from ..data.targets import integrate_targets
+        from ..metrics import evaluate
+        from ..predict import predict_dataset
+        from ..trajectory import write_kitti
+        from ..geometry import invert
+
+        self.model.eval()
+        per_seq: dict[str, Any] = {}
+        (self.run_dir / "val").mkdir(exist_ok=True)
+        for name, ds in self.val_sets.items():
+            vectors, loss = predict_dataset(self.model, ds, self.target_stats, self.device, batch_size=16)
+            pred = integrate_targets(vectors)
+            gt = ds.sequences[0].poses
+            gt = invert(gt[0])[None] @ gt
+            res = evaluate(gt, pred, align="se3").to_dict()
+            res["loss"] = loss
+            per_seq[name] = res
+            write_kitti(self.run_dir / "val" / f"{name}.txt", pred)
+        self.model.train()
+        if not per_seq:
+            return {}
+        keys = ("t_rel", "r_rel", "ate", "rpe_trans", "rpe_rot", "loss")
+        out: dict[str, Any] = {}
+        for k in keys:
+            vals = [r[k] for r in per_seq.values() if r.get(k) is not None]
+            out[f"val_{k}"] = float(np.mean(vals)) if vals else None
+        return out
+
+    def _select_value(self, val: dict[str, Any]) -> tuple[str, float | None]:
+        """The model-selection metric: validation t_rel when defined, else RPE, else loss."""
+        if val.get("val_t_rel") is not None:
+            return "val_t_rel", val["val_t_rel"]
+        if val.get("val_rpe_trans") is not None and val.get("val_rpe_rot") is not None:
+            # translation RMSE (m) + rotation RMSE (deg): both per frame, same order of size on KITTI
+            return "val_rpe_sum", float(val["val_rpe_trans"] + val["val_rpe_rot"])
+        return "val_loss", val.get("val_loss")
+
+    # ------------------------------------------------------------------- main
+    def run(self) -> TrainResult:
+        self._prepare_run_dir()
+        self._load_data()
+        self._build()
+        if self.opt.resume:
+            self._restore()
+        if self.opt.deterministic:
+            torch.use_deterministic_algorithms(True)
+        if self.dist.is_main:
+            with atomic_open(self.run_dir / "config.json") as fh:
+                json.dump(self.cfg.to_dict(), fh, indent=2)
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self._writer = SummaryWriter(str(self.run_dir / "tb"))
+            except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
+                self._writer = None
+        interrupted = False
+        old_handler = signal.getsignal(signal.SIGTERM)
+
+        def _term(signum: int, frame: Any) -> None:  # SIGTERM behaves like Ctrl-C
+            raise KeyboardInterrupt
+
+        if self.dist.is_main:
+            try:
+                signal.signal(signal.SIGTERM, _term)
+            except ValueError:
+                pass
+        try:
+            while self.epoch < self.epochs:
+                t0 = time.monotonic()
+                train_logs = self.train_epoch()
+                self.epoch += 1
+                self.batch = 0
+                record: dict[str, Any] = {"epoch": self.epoch, "step": self.step, **train_logs}
+                record["seconds"] = time.monotonic() - t0
+                record["rl"] = self.rl_active()
+                do_val = self.dist.is_main and (self.epoch % max(1, self.cfg.val_every) == 0 or self.epoch == self.epochs)
+                if do_val and self.val_sets:
+                    record.update(self.validate())
+                    metric, value = self._select_value(record)
+                    record["select_metric"] = metric
+                    improved = value is not None and (self.best["value"] is None or value < self.best["value"]
+                                                      or self.best["metric"] != metric)
+                    if improved:
+                        self.best = {"metric": metric, "value": value, "epoch": self.epoch}
+                self.history.append(record)
+                if self.dist.is_main:
+                    self._log_epoch(record)
+                    self.save("last.pt")
+                    if self.best["epoch"] == self.epoch or not (self.ckpt_dir / "best.pt").exists():
+                        self.save("best.pt")
+                if self.opt.on_epoch_end is not None:
+                    self.opt.on_epoch_end(record)
+        except KeyboardInterrupt:
+            interrupted = True
+            if self.dist.is_main:
+                path = self.save("last.pt")
+                log.warning("interrupted: checkpoint saved to %s (resume with --resume)", path)
+            raise
+        finally:
+            if self.dist.is_main:
+                try:
+                    signal.signal(signal.SIGTERM, old_handler)
+                except ValueError:
+                    pass
+            if self._writer is not None:
+                self._writer.close()
+            if not interrupted:
+                D.barrier(self.dist)
+            D.teardown(self.dist)
+        return TrainResult(self.run_dir, self.ckpt_dir / "last.pt", self.ckpt_dir / "best.pt", self.history)
+
+    def _log_epoch(self, record: dict[str, Any]) -> None:
+        with open(self.run_dir / "history.jsonl", "a", encoding="utf-8") as fh:
+            fh.write(json.dumps({k: _jsonable(v) for k, v in record.items()}) + "\n")
+        if self._writer is not None:
+            for k, v in record.items():
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None and math.isfinite(v):
+                    self._writer.add_scalar(f"epoch/{k}", v, self.epoch)
+            self._writer.flush()
+        parts = [f"epoch {record['epoch']}/{self.epochs}", f"loss {record.get('loss', float('nan')):.4f}",
+                 f"reward {record.get('reward', float('nan')):.3f}"]
+        for k in ("val_t_rel", "val_r_rel", "val_rpe_trans", "val_rpe_rot", "val_ate"):
+            if record.get(k) is not None:
+                parts.append(f"{k} {record[k]:.3f}")
+        parts.append(f"{record['seconds']:.0f}s")
+        log.info(" | ".join(parts))
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def train(config: RamvoConfig, options: TrainOptions) -> TrainResult:
+    """Train ``config`` as described by ``options``; see :class:`Trainer`."""
+    return Trainer(config, options).run()

@@ -1,0 +1,221 @@
+"""PairDataset (shapes, normalisation, borders, exact flip), training statistics, split presets."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.utils.data import DataLoader
+
+from ramvo.data.cache import CachedSequence, build_cache
+from ramvo.data.dataset import FLIP_SIGNS, PairDataset, mirror_frames, stats_from_sequences
+from ramvo.data.preprocess import ImageStats, PreprocessSettings
+from ramvo.data.splits import SPLITS, get_split
+from ramvo.data.targets import TargetStats, relative_targets
+from ramvo.errors import DataError
+from test_kitti import KITTI, make_kitti, needs_kitti, synthetic_poses
+
+H, W = 36, 120
+KITTI_P0 = np.array([[718.856, 0, 607.1928, 0], [0, 718.856, 185.2157, 0], [0, 0, 1, 0]])
+MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])
+
+
+def _sequence(name: str, n: int, seed: int = 0, poses: bool = True) -> CachedSequence:
+    rng = np.random.default_rng(seed)
+    return CachedSequence(
+        name=name,
+        frames=rng.integers(0, 256, (n, H, W), dtype=np.uint8),
+        poses=synthetic_poses(n, seed) if poses else None,
+        P0=KITTI_P0,
+        times=np.arange(n) / 10.0,
+        source=Path("/nonexistent") / name,
+        source_size=(1241, 376),
+    )
+
+
+@pytest.fixture()
+def seqs() -> list[CachedSequence]:
+    return [_sequence("00", 5, 0), _sequence("01", 4, 1)]
+
+
+def test_items_shapes_and_normalisation(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats)
+    assert len(ds) == 4 + 3 and ds.has_targets
+    pair, target = ds[5]
+    assert pair.shape == (2, H, W) and pair.dtype == torch.float32
+    assert target.shape == (6,) and target.dtype == torch.float32
+    assert ds.locate(5) == (1, 1)
+    expected = (seqs[1].frames[1:3].astype(np.float64) - image_stats.mean) / image_stats.std
+    np.testing.assert_allclose(pair.numpy(), expected, rtol=1e-5, atol=1e-5)
+    raw = relative_targets(seqs[1].poses)[1]
+    np.testing.assert_allclose(target.numpy(), (raw - target_stats.mean) / target_stats.std, rtol=1e-5, atol=1e-5)
+
+
+def test_no_pair_straddles_a_border(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs)
+    ds = PairDataset(seqs, image_stats, target_stats)
+    located = [ds.locate(i) for i in range(len(ds))]
+    assert located == [(0, 0), (0, 1), (0, 2), (0, 3), (1, 0), (1, 1), (1, 2)]
+    assert ds.locate(-1) == (1, 2)
+    with pytest.raises(IndexError):
+        ds.locate(len(ds))
+    for i, (k, t) in enumerate(located):
+        z = ds[i][0].numpy() * image_stats.std + image_stats.mean
+        np.testing.assert_allclose(z, seqs[k].frames[t : t + 2], atol=1e-3)
+
+
+def test_stats_from_sequences_matches_a_direct_computation(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs, stride=2)
+    picked = np.concatenate([s.frames[::2].ravel() for s in seqs]).astype(np.float64)
+    assert image_stats.mean == pytest.approx(picked.mean(), rel=1e-12)
+    assert image_stats.std == pytest.approx(picked.std(), rel=1e-12)
+    vectors = np.concatenate([relative_targets(s.poses) for s in seqs])
+    np.testing.assert_allclose(target_stats.mean, vectors.mean(axis=0))
+    np.testing.assert_allclose(target_stats.std, vectors.std(axis=0))
+    with pytest.raises(DataError, match="no ground-truth poses"):
+        stats_from_sequences([_sequence("09", 3, poses=False)])
+
+
+def test_prediction_without_poses() -> None:
+    seq = _sequence("11", 4, poses=False)
+    stats = ImageStats(100.0, 50.0)
+    ds = PairDataset([seq], stats, None)
+    assert not ds.has_targets and len(ds) == 3
+    pair, target = ds[2]
+    assert pair.shape == (2, H, W) and torch.equal(target, torch.zeros(6))
+    with pytest.raises(DataError, match="no ground-truth poses"):
+        PairDataset([seq], stats, TargetStats(np.zeros(6), np.ones(6)))
+    with pytest.raises(DataError, match="at least 2"):
+        PairDataset([_sequence("12", 1, poses=False)], stats, None)
+
+
+def test_flipped_target_equals_target_of_mirrored_poses(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs)
+    ds = PairDataset(seqs, image_stats, target_stats)
+    for i in range(len(ds)):
+        k, t = ds.locate(i)
+        mirrored = MIRROR @ seqs[k].poses @ MIRROR
+        expected = relative_targets(mirrored)[t]
+        np.testing.assert_allclose(ds.raw_target(i, flipped=True), expected, atol=1e-12)
+        _, target = ds.item(i, flipped=True)
+        np.testing.assert_allclose(target.numpy(), target_stats.normalize(expected), rtol=1e-5, atol=1e-5)
+    assert FLIP_SIGNS.tolist() == [-1, 1, -1, -1, 1, 1]
+
+
+def test_flipped_image_is_what_a_mirrored_camera_sees() -> None:
+    """A 3-D point X projects to u; its mirror (-X, Y, Z) must land at the mirrored image's bright column."""
+    seq = _sequence("00", 2)
+    cx = seq.principal_point_x()
+    assert cx == pytest.approx((607.1928 + 0.5) * W / 1241 - 0.5)
+    fx = KITTI_P0[0, 0] * W / 1241
+    point = np.array([-3.0, 0.5, 20.0])
+    u = fx * point[0] / point[2] + cx
+    u_mirrored = fx * -point[0] / point[2] + cx
+    frames = np.zeros((2, H, W), np.float32)
+    col = int(round(u))
+    frames[:, :, col] = 1.0
+    out = mirror_frames(frames, cx)
+    centroid = (out[0].sum(axis=0) * np.arange(W)).sum() / out[0].sum()
+    assert centroid == pytest.approx(u_mirrored + (col - u) * -1, abs=1e-4)
+    assert out[0].sum() == pytest.approx(frames[0].sum(), rel=1e-5)
+    # a plain fliplr would put it elsewhere: KITTI's principal point is off centre
+    naive = (W - 1) - col
+    assert abs(centroid - naive) > 1.0
+
+
+def test_mirror_twice_is_identity_away_from_the_borders() -> None:
+    rng = np.random.default_rng(3)
+    frames = rng.normal(size=(2, H, W)).astype(np.float32)
+    cx = 57.0  # an integer 2*cx shifts whole pixels: exact, no interpolation
+    twice = mirror_frames(mirror_frames(frames, cx), cx)
+    np.testing.assert_array_equal(twice[..., : 2 * int(cx) + 1], frames[..., : 2 * int(cx) + 1])
+    once = mirror_frames(frames, cx)
+    np.testing.assert_array_equal(once[..., 10], frames[..., 2 * 57 - 10])
+    assert np.all(once[..., 2 * 57 + 1 :] == 0)
+
+
+def test_random_flip_flips_about_half(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs)
+    ds = PairDataset(seqs, image_stats, target_stats, flip=True)
+    plain, mirrored = ds.item(0, False)[1], ds.item(0, True)[1]
+    torch.manual_seed(0)
+    flips = [bool(torch.allclose(ds[0][1], mirrored)) for _ in range(200)]
+    assert 60 < sum(flips) < 140
+    assert not torch.allclose(plain, mirrored)
+    assert not any(torch.allclose(PairDataset(seqs, image_stats, target_stats)[0][1], mirrored) for _ in range(20))
+
+
+def test_dataloader_over_a_memmapped_cache(tmp_path: Path) -> None:
+    settings = PreprocessSettings(width=W, height=H)
+    root = make_kitti(tmp_path / "data", "00", n=6)
+    make_kitti(root, "01", n=5, seed=1)
+    seqs = [build_cache(root, n, cache_dir=tmp_path / "cache", settings=settings, workers=1, progress=False)
+            for n in ("00", "01")]
+    image_stats, target_stats = stats_from_sequences(seqs)
+    ds = PairDataset(seqs, image_stats, target_stats, flip=True)
+    blob = pickle.dumps(ds)  # as sent to spawned DataLoader workers
+    assert len(blob) < 200_000  # the memmaps travel as paths
+    copy = pickle.loads(blob)
+    assert isinstance(copy.sequences[1].frames, np.memmap)
+    assert torch.equal(copy.item(7, True)[0], ds.item(7, True)[0])
+    batches = list(DataLoader(ds, batch_size=4, shuffle=True))
+    assert sum(b[0].shape[0] for b in batches) == len(ds) == 9
+    assert batches[0][0].shape == (4, 2, H, W) and batches[0][1].shape == (4, 6)
+
+
+@needs_kitti
+def test_real_cached_pairs(tmp_path: Path) -> None:
+    seq = build_cache(KITTI, "07", cache_dir=tmp_path / "cache", workers=2, progress=False)
+    image_stats, target_stats = stats_from_sequences([seq], stride=10)
+    assert 60 < image_stats.mean < 160 and 30 < image_stats.std < 100
+    ds = PairDataset([seq], image_stats, target_stats)
+    pair, target = ds[100]
+    assert pair.shape == (2, 360, 1200) and abs(float(pair.mean())) < 1.0
+    assert seq.principal_point_x() == pytest.approx((601.8873 + 0.5) * 1200 / 1226 - 0.5)
+    flipped, _ = ds.item(100, flipped=True)
+    # shift of 2 cx - (W - 1) = -20.8 pixels: the last 20 columns come from outside the image
+    assert torch.all(flipped[..., -20:] == 0) and not torch.any(flipped[..., -21] == 0)
+
+
+# ---------------------------------------------------------------- splits
+
+
+def test_split_presets() -> None:
+    paper = get_split("paper")
+    assert paper.train == ["00", "02", "04", "05", "06", "08", "09"] and paper.val == ["10"] and paper.test == ["03", "07"]
+    subset = get_split("shared-subset")
+    assert (subset.train, subset.val, subset.test) == (["00", "02", "05"], ["07"], ["07"])
+    assert subset.sequences == ["00", "02", "05", "07"]
+    subset.train.append("99")
+    assert get_split("shared-subset").train == ["00", "02", "05"]
+    assert set(SPLITS) == {"paper", "shared-subset", "synthetic"}
+
+
+def test_split_errors(tmp_path: Path) -> None:
+    with pytest.raises(DataError, match="unknown split 'nope'; choose one of paper, shared-subset, synthetic"):
+        get_split("nope")
+    with pytest.raises(DataError, match="give its root"):
+        get_split("synthetic")
+    make_kitti(tmp_path, "00", n=2)
+    with pytest.raises(DataError, match="at least 2 sequences"):
+        get_split("synthetic", tmp_path)
+    with pytest.raises(DataError, match=r"needs sequence\(s\) 02, 05, 07, missing in .*sequences"):
+        get_split("shared-subset", tmp_path)
+
+
+def test_synthetic_split_from_folder(tmp_path: Path) -> None:
+    for name in ("00", "01", "02", "10"):
+        make_kitti(tmp_path, name, n=2)
+    split = get_split("synthetic", tmp_path)
+    assert (split.train, split.val, split.test) == (["00", "01", "02"], ["10"], ["10"])
+
+
+@needs_kitti
+def test_splits_against_the_shared_subset() -> None:
+    assert get_split("shared-subset", KITTI).train == ["00", "02", "05"]
+    with pytest.raises(DataError, match=r"04, 06, 08, 09, 10, 03, missing in"):
+        get_split("paper", KITTI)

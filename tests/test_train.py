@@ -1,0 +1,174 @@
+"""Training: learning works, checkpoints are complete and safe, resume is exact."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import tiny_overrides
+from ramvo.configs import get_config
+from ramvo.errors import CheckpointError, TrainError
+from ramvo.train.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
+from ramvo.train.trainer import TrainOptions, train
+
+
+def _cfg(name: str = "ppo-256", **extra: object):
+    return get_config(name, tiny_overrides(**extra))
+
+
+def _opts(data: Path, out: Path, cache: Path, **kw: object) -> TrainOptions:
+    return TrainOptions(data=data, split="synthetic", out=out, cache_dir=cache, progress=False,
+                        device="cpu", **kw)
+
+
+def test_overfits_a_tiny_synthetic_set(tiny_data, cache_dir):
+    from ramvo.data.cache import build_cache
+    from ramvo.data.dataset import PairDataset, stats_from_sequences
+    from ramvo.data.preprocess import PreprocessSettings
+    from ramvo.model.factory import build_model
+    from ramvo.train.trainer import supervised_loss
+
+    cfg = _cfg("random-8", glimpses=2, hidden=64)
+    settings = PreprocessSettings(width=cfg.width, height=cfg.height)
+    seqs = [build_cache(tiny_data, n, cache_dir=cache_dir, settings=settings, progress=False) for n in ("00", "01")]
+    img, tgt = stats_from_sequences(seqs)
+    ds = PairDataset(seqs, img, tgt)
+    pairs, targets = zip(*(ds[i] for i in range(4)))
+    x, y = torch.stack(pairs), torch.stack(targets)
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    opt = torch.optim.Adam(model.supervised_parameters(), lr=1e-3)
+    losses = []
+    for _ in range(80):
+        loss = supervised_loss(model(x, deterministic=True).pose, y, 1.0)[0].mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < losses[0] / 10, (losses[0], losses[-1])
+
+
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(path)["model"]
+
+
+@pytest.mark.parametrize("rl", ["ppo", "reinforce"])
+def test_resume_is_bit_identical(tiny_data, cache_dir, tmp_path, rl):
+    cfg = _cfg("ppo-256", rl=rl, rl_start_epoch=1)
+    full = train(cfg, _opts(tiny_data, tmp_path / "full", cache_dir, epochs=3, deterministic=True))
+    part = train(cfg, _opts(tiny_data, tmp_path / "part", cache_dir, epochs=1, deterministic=True))
+    assert part.history[-1]["epoch"] == 1
+    resumed = train(cfg, _opts(tiny_data, tmp_path / "part", cache_dir, epochs=3, resume=True, deterministic=True))
+    a, b = _weights(full.last_checkpoint), _weights(resumed.last_checkpoint)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    sa, sb = load_checkpoint(full.last_checkpoint), load_checkpoint(resumed.last_checkpoint)
+    assert sa["step"] == sb["step"] and sa["epoch"] == sb["epoch"] == 3
+    assert [h["loss"] for h in sa["history"]] == [h["loss"] for h in sb["history"]]
+    if rl == "ppo":
+        ma, mb = sa["ppo_memory"]["batches"], sb["ppo_memory"]["batches"]
+        assert len(ma) == len(mb) == 1 and torch.equal(ma[0]["states"], mb[0]["states"])
+
+
+def test_checkpoint_is_complete(tiny_data, cache_dir, tmp_path):
+    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    state = load_checkpoint(res.last_checkpoint)
+    for key in ("model", "opt_sup", "opt_rl", "ppo_memory", "config", "image_stats", "target_stats", "epoch",
+                "batch", "step", "rng", "preprocess", "format_version"):
+        assert key in state, key
+    assert state["format_version"] == FORMAT_VERSION
+    assert (tmp_path / "run" / "history.jsonl").read_text().count("\n") == 1
+    assert res.best_checkpoint.exists()
+    assert not list((tmp_path / "run" / "checkpoints").glob("*.tmp"))
+
+
+def test_existing_run_needs_resume_and_same_config(tiny_data, cache_dir, tmp_path):
+    cfg = _cfg()
+    train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    with pytest.raises(TrainError, match="--resume"):
+        train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    with pytest.raises(TrainError, match="another config"):
+        train(cfg.replace(lr=0.5), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
+
+
+class _Exploit:
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_checkpoint_with_pickled_code_is_refused_not_run(tmp_path):
+    marker = tmp_path / "pwned"
+    evil = tmp_path / "evil.pt"
+    torch.save({"kind": "ramvo-checkpoint", "format_version": 1, "payload": _Exploit(str(marker))}, evil)
+    assert not marker.exists()
+    with pytest.raises(CheckpointError, match="could run code"):
+        load_checkpoint(evil)
+    assert not marker.exists()
+
+
+def test_bad_checkpoints_are_refused(tmp_path):
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(os.urandom(4096))
+    with pytest.raises(CheckpointError, match="not a ramvo checkpoint"):
+        load_checkpoint(junk)
+    newer = tmp_path / "newer.pt"
+    save_checkpoint(newer, {"config": {}, "model": {}, "image_stats": {}, "target_stats": {}})
+    state = torch.load(newer, weights_only=True)
+    state["format_version"] = FORMAT_VERSION + 1
+    torch.save(state, newer)
+    with pytest.raises(CheckpointError, match="newer"):
+        load_checkpoint(newer)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_mismatched_weights_are_refused(tiny_data, cache_dir, tmp_path):
+    from ramvo.predict import Odometry
+
+    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    state = load_checkpoint(res.last_checkpoint)
+    state["config"]["hidden"] = 48
+    bad = tmp_path / "bad.pt"
+    torch.save(state, bad)
+    with pytest.raises(CheckpointError, match="do not match"):
+        Odometry.from_checkpoint(bad)
+
+
+def test_predict_gives_one_pose_per_frame_starting_at_identity(tiny_data, cache_dir, tmp_path):
+    from ramvo.data.kitti import read_sequence
+    from ramvo.predict import Odometry
+
+    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    vo = Odometry.from_checkpoint(res.best_checkpoint)
+    frames = read_sequence(tiny_data, "02").frames
+    pred = vo.predict(frames, batch_size=3)
+    assert pred.poses.shape == (len(frames), 4, 4)
+    assert np.array_equal(pred.poses[0], np.eye(4))
+    assert pred.locations.shape == (len(frames) - 1, 3, 2)
+    streamed = np.stack([vo.step(f) for f in frames])
+    np.testing.assert_allclose(streamed, pred.poses, atol=1e-6)
+
+
+def test_torchrun_two_cpu_processes(tiny_data, cache_dir, tmp_path):
+    out = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
+           "-m", "ramvo", "train", "--config", "ppo-256", "--data", str(tiny_data), "--split", "synthetic",
+           "--out", str(out), "--epochs", "1", "--cache", str(cache_dir), "--no-progress", "--device", "cpu"]
+    for o in tiny_overrides():
+        cmd += ["--set", o]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    state = load_checkpoint(out / "checkpoints" / "last.pt")
+    # 2 training sequences of 12 frames = 22 pairs; each rank takes half in batches of 4 -> 3 steps
+    assert state["step"] == 3 and state["epoch"] == 1
