@@ -8,7 +8,8 @@ Prints:
 
 * the one-time setup (trajectory + world, texture atlas) in seconds;
 * frames/s for 1 and 2 worker processes: render + PNG encoding + atomic
-  write, setup excluded (the worker pool start-up is included);
+  write in a warmed-up pool, and end to end with the pool start-up; the
+  one-time setup (trajectory, world, textures) is excluded;
 * a single-process CPU breakdown (ms/frame): render, PNG;
 * contrast and texture statistics of synthetic frames next to KITTI
   sequence 00 (``/work/shared/data/kitti`` by default, every 10th frame),
@@ -20,27 +21,52 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from ramvo.data.synth import _encode_png, _write_sequence, image_statistics, plan_sequence, sequence_renderer
+from ramvo.data.synth import (
+    _encode_png,
+    _mp_context,
+    _render_job,
+    _worker_init,
+    _write_sequence,
+    image_statistics,
+    plan_sequence,
+    sequence_renderer,
+)
 
 DEFAULT_KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti" / "sequences" / "00" / "image_0"
 KEYS = ("mean", "std", "gradient", "corners", "features")
 
 
-def throughput(frames: int, workers: int, seed: int = 0) -> tuple[float, float]:
-    """``(setup seconds, frames/s)`` of writing one sequence with ``workers`` processes."""
+def throughput(frames: int, workers: int, seed: int = 0) -> tuple[float, float, float]:
+    """``(setup s, steady frames/s, end-to-end frames/s)`` of writing one sequence.
+
+    Steady: render + PNG + atomic write in a warmed-up pool of ``workers``
+    processes (one OpenCV thread each). End-to-end: :func:`_write_sequence`
+    with its pool start-up and text files, setup (trajectory + world) excluded.
+    """
     t0 = time.perf_counter()
     plan = plan_sequence("00", frames, seed)
     setup = time.perf_counter() - t0
+    renderer = sequence_renderer(plan, seed)
     with tempfile.TemporaryDirectory() as tmp:
-        t1 = time.perf_counter()
+        jobs = [
+            (k, plan.poses[k], float(plan.exposure[k]), tuple(int(o) for o in plan.noise_offsets[k]), f"{tmp}/{k:06d}.png")
+            for k in range(frames)
+        ]
+        with ProcessPoolExecutor(workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(renderer,)) as pool:
+            list(pool.map(_render_job, jobs[: 2 * workers]))  # start and warm up the workers
+            t1 = time.perf_counter()
+            list(pool.map(_render_job, jobs, chunksize=4))
+            steady = frames / (time.perf_counter() - t1)
+        t2 = time.perf_counter()
         _write_sequence(Path(tmp), plan, seed, workers, progress=False)
-        fps = frames / (time.perf_counter() - t1)
-    return setup, fps
+        end_to_end = frames / (time.perf_counter() - t2)
+    return setup, steady, end_to_end
 
 
 def breakdown(frames: int, seed: int = 0) -> dict[str, float]:
@@ -95,8 +121,11 @@ def main() -> None:
     args = ap.parse_args()
 
     for w in args.workers:
-        setup, fps = throughput(args.frames, w)
-        print(f"workers={w}: {fps:.1f} frames/s at 1241x376 (PNG + atomic write included; setup {setup:.2f} s excluded)")
+        setup, steady, end = throughput(args.frames, w)
+        print(
+            f"workers={w}: {steady:.1f} frames/s at 1241x376, render + PNG + atomic write"
+            f" ({end:.1f} frames/s with pool start-up; one-time setup {setup:.2f} s excluded)"
+        )
     b = breakdown(min(args.frames, 40))
     print(
         f"one process, CPU time: render {b['render_ms']:.1f} ms + PNG {b['png_ms']:.1f} ms = {b['total_ms']:.1f} ms/frame"

@@ -276,8 +276,9 @@ PRESETS: dict[str, RamvoConfig] = {
                 lr=1e-4, val_every=5),
         _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
                 "supervised warm-up (CPU demo on synthetic data)",
-                hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=3,
-                epochs=12, batch_size=32, lr=3e-4, rl_lr=1e-4, val_every=1, num_workers=0),
+                hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=20,
+                epochs=30, batch_size=16, lr=3e-4, rl_lr=1e-5, flip_augment=True, val_every=2,
+                num_workers=0),
     )
 }
 

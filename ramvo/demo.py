@@ -60,10 +60,16 @@ def run_demo(
     data = out / "data"
     train_names, test_name = ["00", "01"], "02"
     log.info("[1/4] synthesizing %d frames x 3 sequences in %s", frames, data)
-    synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
+    marker = {"seed": seed, "frames": frames, "sequences": train_names + [test_name]}
+    if _synthesized(data, marker):
+        log.info("      reusing the synthetic data already in %s", data)
+    else:
+        synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
+        with atomic_open(data / "demo-synth.json") as fh:
+            json.dump(marker, fh)
 
     cfg = get_config("demo", list(overrides))
-    run = out / "run"
+    run = out / f"run-{cfg.config_hash()}-{epochs or cfg.epochs}ep"
     log.info("[2/4] training config %r on sequences %s (%s)", cfg.name, " ".join(train_names), run)
     resume = (run / "checkpoints" / "last.pt").exists()
     result = train(
@@ -105,6 +111,25 @@ def run_demo(
     with atomic_open(out / "results.json") as fh:
         json.dump(summary, fh, indent=2, default=float)
     return DemoResult(out, r_model, r_const, beats, time.monotonic() - t0)
+
+
+def _synthesized(data: Path, marker: dict[str, Any]) -> bool:
+    """True when ``data`` already holds the demo's sequences made with the same seed and length
+    (synthesis is deterministic, so rendering again would write the same files)."""
+    try:
+        if json.loads((data / "demo-synth.json").read_text()) != marker:
+            return False
+    except (OSError, ValueError):
+        return False
+    frames = marker["frames"]
+    for name in marker["sequences"]:
+        poses = data / "poses" / f"{name}.txt"
+        images = data / "sequences" / name / "image_0"
+        if not poses.exists() or not images.is_dir():
+            return False
+        if sum(1 for _ in images.glob("*.png")) != frames or len(poses.read_text().splitlines()) != frames:
+            return False
+    return True
 
 
 def _beats(model: dict[str, Any], const: dict[str, Any]) -> bool:

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import RamvoError, SynthError
 from ..fileio import atomic_open, atomic_path, check_output_dir
 from .synth_render import KITTI_CAMERA, Camera, Renderer, render
-from .synth_world import LOOKAHEAD, World, build_world, car_trajectory
+from .synth_world import LOOKAHEAD, World, build_world, car_trajectory, smooth_noise
 
 logger = logging.getLogger(__name__)
 
@@ -112,10 +112,7 @@ def _horizontal_length(cams: np.ndarray) -> np.ndarray:
 
 def _frame_params(seed: int, seq: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Exposure drift (a few percent, smooth, plus a small flicker) and noise offsets per frame."""
-    from .synth_world import _catmull, _knot_values
-
-    knots = _knot_values(seed, seq, _SALT_EXPOSURE, n // 15 + 4, -1.0, 1.0)
-    drift = _catmull(knots, 15, n)
+    drift = smooth_noise(seed, seq, _SALT_EXPOSURE, n, 15)
     flick = np.empty(n)
     offsets = np.empty((n, 2), np.int64)
     for k in range(n):
@@ -140,6 +137,10 @@ def plan_sequence(
     the identity); the poses after ``frames`` only shape the street ahead. ``None``:
     a car-like trajectory from ``(seed, name)``.
     """
+    name = _check_sequences([name])[0]
+    frames = _check_int(frames, "frames", 2)
+    if poses is not None and len(poses) < frames:
+        raise SynthError(f"{len(poses)} poses are fewer than the {frames} frames asked for")
     seq = int(name)
     if poses is None:
         ext = car_trajectory(max(frames + _EXTRA_FRAMES, _CLEAR_FRAMES), seed, seq)

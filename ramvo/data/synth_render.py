@@ -8,8 +8,8 @@ few array operations per pixel. A deferred pass then computes, for the winning
 polygon of each pixel, the texel coordinates of the ray-plane intersection and
 samples the texture atlas with trilinear mip-mapping (two ``cv2.remap`` calls
 with bilinear interpolation), so textures neither alias nor shimmer. Shading
-adds a per-polygon sun factor, distance haze, exposure, vignetting and sensor
-noise.
+adds a per-polygon sun factor, distance haze, exposure, vignetting, a slight
+lens blur and sensor noise.
 
 Pixel ``(x, y)`` (integer, centre of the pixel) sees the ray
 ``((x - cx) / fx, (y - cy) / fy, 1)`` in the camera frame (``x`` right,
@@ -63,11 +63,12 @@ _SKY_DIST = 4000.0
 _SKY_HEIGHT = 3000.0
 _N_SKY = 4  # sky walls, the first primitives of every frame
 _HAZE_DIST = 450.0
+_ALPHA_LEVEL = 2  # mip level whose texels of value 0 are the holes of cut-out polygons
 _SKY_DEPTH = 1000.0  # surfaces farther than this count as sky: no haze, depth inf
 
 
 class _Atlas:
-    """All tiles and their mip levels packed in one uint8 image.
+    """All tiles and their mip levels packed in one uint8 image (and the same for alpha).
 
     Level ``k`` of tile ``t`` sits at column ``x0[k]`` and row ``y0[t, k]``, with a
     wrapped border of ``_PAD`` texels so bilinear samples at tile edges wrap.
@@ -81,18 +82,22 @@ class _Atlas:
         total_h = sum(h + 2 * _PAD for h in heights)
         total_w = int(self.x0[-1]) + widths[-1] + 2 * _PAD
         self.image = np.zeros((total_h, total_w), np.uint8)
+        self.alpha = np.zeros((total_h, total_w), np.uint8)
         self.y0 = np.zeros((len(tiles), _LEVELS), np.float32)
-        for k in range(_LEVELS):
-            row = 0
-            for t, tile in enumerate(tiles):
-                img = tile.pixels.astype(np.float32)
-                for _ in range(k):
-                    img = cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2), interpolation=cv2.INTER_AREA)
-                padded = np.pad(img, _PAD, mode="wrap")
-                x = int(self.x0[k])
-                self.image[row : row + padded.shape[0], x : x + padded.shape[1]] = np.clip(padded + 0.5, 0, 255)
-                self.y0[t, k] = row
-                row += padded.shape[0]
+        row = 0
+        for t, tile in enumerate(tiles):
+            img, alpha = _bleed(tile.pixels)
+            for k in range(_LEVELS):
+                if k:
+                    half = (img.shape[1] // 2, img.shape[0] // 2)  # 2x2 means: exact for a wrapped tile
+                    img = cv2.resize(img, half, interpolation=cv2.INTER_AREA)
+                    alpha = cv2.resize(alpha, half, interpolation=cv2.INTER_AREA)
+                x, y = int(self.x0[k]), row
+                for dst, src in ((self.image, img), (self.alpha, alpha)):
+                    padded = np.pad(src, _PAD, mode="wrap")
+                    dst[y : y + padded.shape[0], x : x + padded.shape[1]] = np.clip(padded + 0.5, 0, 255)
+                self.y0[t, k] = y
+            row += tile.pixels.shape[0] + 2 * _PAD
         self.inv_heights = (1.0 / self.heights).astype(np.float32)
         # sample coordinates at level k: x0p[k] + u / 2^k with x0p = x0 + pad - 0.5 (texel centres);
         # at level k + 1: 0.5 * (that) + x_next[k], with x_next[k] = x0p[k + 1] - 0.5 * x0p[k]
@@ -102,6 +107,29 @@ class _Atlas:
         self.y0_pad = y0p.reshape(-1).astype(np.float32)
         self.x_next = (np.append(x0p[1:], x0p[-1]) - 0.5 * x0p).astype(np.float32)
         self.y_next = (np.concatenate([y0p[:, 1:], y0p[:, -1:]], axis=1) - 0.5 * y0p).reshape(-1).astype(np.float32)
+
+
+def _bleed(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Colour and alpha (0 or 255) of a tile; transparent texels (value 0) take nearby colours.
+
+    So filtering at the edge of a cut-out mixes in leaf colours, not black.
+    """
+    img = pixels.astype(np.float32)
+    opaque = (pixels > 0).astype(np.float32)
+    if opaque.all():
+        return img, opaque * 255.0
+    def wrap_blur(a: np.ndarray, sigma: float) -> np.ndarray:
+        pad = int(3 * sigma) + 1
+        return cv2.GaussianBlur(np.pad(a, pad, mode="wrap"), (0, 0), sigma)[pad:-pad, pad:-pad]
+
+    filled = img.copy()
+    for sigma in (2.0, 6.0, 20.0):
+        num = wrap_blur(img * opaque, sigma)
+        den = wrap_blur(opaque, sigma)
+        hole = (filled == 0) & (den > 1e-3)
+        filled[hole] = num[hole] / den[hole]
+    filled[filled == 0] = img[opaque > 0].mean()
+    return filled, opaque * 255.0
 
 
 def _clip_box(p: np.ndarray, lo: tuple[float, float], hi: tuple[float, float]) -> np.ndarray:
@@ -144,7 +172,8 @@ class Renderer:
     ``depth`` is the z coordinate (metres along the optical axis) of the surface
     seen at each pixel centre, ``inf`` for the sky. ``noise`` is the standard
     deviation (grey levels) of additive sensor noise, ``noise_seed`` seeds its
-    pattern; ``vignetting`` the relative darkening of the image corners.
+    pattern; ``vignetting`` the relative darkening of the image corners;
+    ``blur`` the standard deviation (pixels) of a Gaussian lens blur.
     """
 
     def __init__(
@@ -157,6 +186,7 @@ class Renderer:
         vignetting: float = 0.12,
         haze: float = 240.0,
         exposure: float = 1.0,
+        blur: float = 0.5,
     ) -> None:
         self.world = world
         self.cam = camera
@@ -177,6 +207,7 @@ class Renderer:
             np.random.default_rng([noise_seed, 0x401]).standard_normal((2 * H, 2 * W)).astype(np.float32) * noise
         )
         self.haze = float(haze)
+        self.blur = float(blur)
         # frustum side planes (inward unit normals) for sphere culling
         planes = []
         for sx in (-1.0, 1.0):
@@ -367,25 +398,22 @@ class Renderer:
                 np.greater(wv, wb, out=test)
             np.logical_and(test, mask.view(bool), out=test)
             if cutout_l[j]:
-                self._alpha_test(test, wv, lin[j], int(prims["tile"][j]), float(prims["lod"][j]), (x0, x1, y0, y1))
+                self._alpha_test(test, wv, lin[j], int(prims["tile"][j]), (x0, x1, y0, y1))
             np.copyto(wb, wv, where=test)
             np.copyto(ibuf[y0:y1, x0:x1], j + 1, where=test)
         return wbuf, ibuf
 
     def _alpha_test(
-        self, test: np.ndarray, w: np.ndarray, lin: np.ndarray, tile: int, lodk: float, box: tuple[int, int, int, int]
+        self, test: np.ndarray, w: np.ndarray, lin: np.ndarray, tile: int, box: tuple[int, int, int, int]
     ) -> None:
         """Clear ``test`` (in place) where a cut-out texture is transparent (value 0).
 
         ``lin [3, 3]``: the primitive's linear forms (rows ``w``, ``u w``, ``v w``).
-        One mip level for the whole polygon, that of its nearest point.
+        The holes come from one fixed mip level, so the outline is the same
+        from every viewpoint (it does not flicker from frame to frame).
         """
         x0, x1, y0, y1 = box
-        wmax = float(w.max())
-        if wmax <= 0:
-            return
-        ld = float(self.lod_d[(y0 + y1) // 2, (x0 + x1) // 2])
-        k = int(min(max(round(lodk + ld - self.gamma * math.log2(wmax)), 0), _LEVELS - 1))
+        k = _ALPHA_LEVEL
         sc = 2.0**-k
         z = 1.0 / np.maximum(w, 1e-7)
         rows, cols = self.py32[y0:y1, None], self.px32[None, x0:x1]
@@ -396,8 +424,8 @@ class Renderer:
         v -= np.floor(v / height) * height
         mx = (u * sc + (float(self.atlas.x0[k]) + _PAD - 0.5)).astype(np.float32)
         my = (v * sc + (float(self.atlas.y0[tile, k]) + _PAD - 0.5)).astype(np.float32)
-        alpha = cv2.remap(self.atlas.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        np.logical_and(test, alpha > 4, out=test)
+        alpha = cv2.remap(self.atlas.alpha, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        np.logical_and(test, alpha > 127, out=test)
 
     def _background(self, R: np.ndarray, C: np.ndarray, wbuf: np.ndarray, ibuf: np.ndarray, gid: int) -> np.ndarray:
         """Give undrawn pixels below the horizon to the terrain plane ``CAMERA_HEIGHT`` below the camera.
@@ -506,6 +534,8 @@ class Renderer:
         img += self.haze
         np.copyto(img, np.float32(self.haze), where=ibuf == 0)
         img *= self.vignette * np.float32(exposure)
+        if self.blur > 0:  # lens blur: also softens the staircase of polygon outlines
+            img = cv2.GaussianBlur(img, (0, 0), self.blur)
         oy, ox = noise_offset[0] % H, noise_offset[1] % W
         img += self.noise_pool[oy : oy + H, ox : ox + W]
         img += 0.5

@@ -59,12 +59,14 @@ def _fbm(rng: np.random.Generator, shape: tuple[int, int], bands: list[tuple[flo
     ``N_sigma`` is white noise low-passed by a Gaussian of ``sigma`` texels.
     """
     h, w = shape
-    spec = np.fft.rfft2(rng.standard_normal(shape))
-    f2 = np.fft.fftfreq(h)[:, None] ** 2 + np.fft.rfftfreq(w)[None, :] ** 2
-    out = np.zeros(shape)
+    spec = np.fft.rfft2(rng.standard_normal(shape, dtype=np.float32))
+    fy2, fx2 = np.fft.fftfreq(h) ** 2, np.fft.rfftfreq(w) ** 2
+    out = np.zeros(shape, np.float32)
     for sigma, amp in bands:
-        band = np.fft.irfft2(spec * np.exp(-2.0 * (np.pi * sigma) ** 2 * f2), s=shape)
-        out += amp * band / (band.std() + 1e-12)
+        k = -2.0 * (np.pi * sigma) ** 2  # the Gaussian filter is separable
+        gain = (np.exp(k * fy2)[:, None] * np.exp(k * fx2)[None, :]).astype(np.float32)
+        band = np.fft.irfft2(spec * gain, s=shape)
+        out += (amp / (band.std() + 1e-12)) * band
     return out
 
 
@@ -347,8 +349,8 @@ def _tree(rng: np.random.Generator) -> Tile:
     leaves = _fbm(rng, (n, n), [(1.0, 1.0), (2.5, 0.9), (7.0, 0.7), (20.0, 0.5)])
     leaves /= leaves.std()
     light = _fbm(rng, (n, n), [(30.0, 1.0)])
-    solid = 0.9 * leaves + 3.5 * inside - 0.1
-    value = np.clip(70.0 + 35.0 * leaves + 35.0 * light + 50.0 * (yy / n - 0.5), 12.0, 230.0)
+    solid = 0.9 * leaves + 3.5 * inside - 0.45
+    value = np.clip(65.0 + 55.0 * leaves + 40.0 * light + 50.0 * (yy / n - 0.5), 10.0, 240.0)
     img = np.where(solid > 0.0, value, 0.0)
     wood = np.zeros((n, n), np.uint8)
     cv2.line(wood, (256, 0), (256, 200), 255, 14)

@@ -34,6 +34,7 @@ __all__ = [
     "car_trajectory",
     "build_world",
     "path_clearance",
+    "smooth_noise",
 ]
 
 CAMERA_HEIGHT = 1.65
@@ -83,6 +84,15 @@ def _catmull(values: np.ndarray, step: int, n: int) -> np.ndarray:
     )
 
 
+def smooth_noise(seed: int, sequence: int, salt: int, frames: int, step: int) -> np.ndarray:
+    """Smooth noise in about [-1, 1] per frame ``[frames]``: knots every ``step`` frames.
+
+    Knot ``j`` comes from its own generator ``(seed, sequence, salt, j)``, so a
+    longer series extends a shorter one.
+    """
+    return _catmull(_knot_values(seed, sequence, salt, frames // step + 4, -1.0, 1.0), step, frames)
+
+
 def _yaw_rates(seed: int, seq: int, n: int) -> np.ndarray:
     """Yaw increment per frame (rad) ``[n]``: raised-cosine turns plus a slow meander."""
     rate = np.zeros(n)
@@ -103,7 +113,7 @@ def _yaw_rates(seed: int, seq: int, n: int) -> np.ndarray:
         rate[inside] += angle / duration * (1.0 - np.cos(2.0 * np.pi * phase[inside]))
         start += duration
         j += 1
-    meander = _catmull(_knot_values(seed, seq, _SALT_YAWJIT, n // 20 + 4, -1.0, 1.0), 20, n)
+    meander = smooth_noise(seed, seq, _SALT_YAWJIT, n, 20)
     return rate + np.radians(0.12) * meander
 
 
@@ -127,10 +137,7 @@ def car_trajectory(frames: int, seed: int = 0, sequence: int = 0) -> np.ndarray:
     speed = _smooth_knots(_knot_values(seed, sequence, _SALT_SPEED, n // 30 + 2, 0.3, 1.5), 30, n)
     rate = _cap_curvature(_yaw_rates(seed, sequence, n), speed)
     yaw = np.concatenate([[0.0], np.cumsum(rate)[:-1]])
-    wob = [
-        _catmull(_knot_values(seed, sequence, _SALT_WOBBLE + 100 * a, n // 8 + 4, -1.0, 1.0), 8, n)
-        for a in range(2)
-    ]
+    wob = [smooth_noise(seed, sequence, _SALT_WOBBLE + 100 * a, n, 8) for a in range(2)]
     pitch = np.radians(0.35) * (wob[0] - wob[0][0])
     roll = np.radians(0.25) * (wob[1] - wob[1][0])
     heading = yaw + 0.5 * rate
@@ -617,7 +624,7 @@ def _chunk(pl: _Placer, seed: int, seq: int, c: int) -> None:
             b.add_polygon(quad, full, b.tile("sign"), sign_gain, two_sided=True)
     foliage = b.tile("foliage")
     tree = b.tile("tree")
-    for _ in range(int(rng.integers(1, 5))):
+    for _ in range(int(rng.integers(2, 6))):
         side = rng.choice([-1.0, 1.0])
         lat = side * rng.uniform(5.8, 7.6)
         s = s0 + rng.uniform(0, CHUNK)
