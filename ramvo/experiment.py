@@ -167,6 +167,8 @@ class ExperimentOptions:
     """None: each config's own number of epochs."""
     overrides: tuple[str, ...] = ()
     """``key=value`` config overrides applied to every configuration."""
+    configs: tuple[str, ...] = ()
+    """Only these configurations of the preset (default: all), e.g. to run a table in parts."""
     device: str = "auto"
     cache_dir: Path | None = None
     progress: bool = True
@@ -312,6 +314,14 @@ def _plan_runs(preset: ExperimentPreset, opts: ExperimentOptions, runs_dir: Path
     return runs
 
 
+def _selected(preset: ExperimentPreset, configs: Sequence[str]) -> tuple[str, ...]:
+    unknown = [c for c in configs if c not in preset.configs]
+    if unknown:
+        raise ExperimentError(f"config(s) {', '.join(unknown)} are not part of experiment {preset.name!r}; "
+                              f"its configs are {', '.join(preset.configs)}")
+    return tuple(c for c in preset.configs if c in configs) if configs else preset.configs
+
+
 def _epochs_done(last: Path) -> int | None:
     """Epochs completed by the checkpoint ``last`` (None if there is none)."""
     from .train.checkpoint import load_checkpoint
@@ -431,6 +441,8 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
 
     t0 = time.monotonic()
     preset = get_experiment(opts.preset)
+    if opts.configs:
+        preset = replace(preset, configs=_selected(preset, opts.configs))
     if opts.seeds < 1:
         raise ExperimentError(f"--seeds must be at least 1 (got {opts.seeds})")
     if opts.epochs is not None and opts.epochs < 1:
@@ -458,8 +470,9 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
 
     out = check_output_dir(opts.out, "experiment folder")
     runs_dir.mkdir(exist_ok=True)
-    log.info("experiment %s: %d runs (%d configs x %d seeds) and %d baselines on split %s (train %s; test %s)",
-             preset.name, len(runs), len(preset.configs), opts.seeds, len(preset.baselines), split.name,
+    log.info("experiment %s: %s (%s x %s) and %s on split %s (train %s; test %s)",
+             preset.name, _plural(len(runs), "run"), _plural(len(preset.configs), "config"),
+             _plural(opts.seeds, "seed"), _plural(len(preset.baselines), "baseline"), split.name,
              " ".join(sets["train"]), " ".join(sets["test"]))
 
     per_sequence: list[dict[str, Any]] = []
@@ -479,7 +492,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         per_sequence += _per_sequence(name, None, sets, results)
 
     rows = _rows(preset, per_sequence, configs, run_log)
-    summary = _summary(preset, rows, opts.seeds)
+    summary = _summary(preset, rows)
     info = {
         "preset": preset.name,
         "title": preset.title,
@@ -489,6 +502,8 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         "epochs": opts.epochs,
         "overrides": list(opts.overrides),
         "constant_step_m": step,
+        "configs": list(preset.configs),
+        "partial": preset.configs != get_experiment(preset.name).configs,
     }
     markdown = format_markdown(info, summary, per_sequence, preset)
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
@@ -499,6 +514,10 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     with atomic_open(files["md"], "w", encoding="utf-8") as fh:
         fh.write(markdown)
     return ExperimentResult(out, preset, split, rows, summary, markdown, run_log, seconds, files)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 def _per_sequence(key: str, seed: int | None, sets: Mapping[str, list[str]],
@@ -547,7 +566,7 @@ def _std(values: list[float]) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) > 1 else None
 
 
-def _summary(preset: ExperimentPreset, rows: list[dict[str, Any]], seeds: int) -> list[dict[str, Any]]:
+def _summary(preset: ExperimentPreset, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per entry: ``<set>_<metric>`` mean and ``<set>_<metric>_std`` over seeds."""
     out = []
     for key in preset.entries:
@@ -578,6 +597,9 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
 # ---------------------------------------------------------------- markdown
 
+#: Config fields that the rows of the tables are named after.
+ROW_DEFINING = ("model", "hidden", "glimpses", "patch", "scales", "policy", "first_location", "rl")
+
 _DIGITS = {"t_rel": 3, "r_rel": 3, "ate": 3, "rpe_trans": 4, "rpe_rot": 4}
 
 
@@ -602,13 +624,13 @@ def _cell(entry: Mapping[str, Any], column: str, metric: str, bold: bool) -> str
     d = _DIGITS[metric]
     text = f"**{mean:.{d}f}**" if bold else f"{mean:.{d}f}"
     std = entry.get(f"{column}_std")
-    return f"{text} ± {std:.{max(2, d - 1)}f}" if std is not None else text
+    return f"{text} ± {std:.{d}f}" if std is not None else text
 
 
 def _best(entries: Sequence[Mapping[str, Any]], column: str) -> float | None:
-    """The lowest mean of a column among entries not scaled from the ground truth (None if < 2 values)."""
+    """The lowest mean of a column among entries not scaled from the ground truth (None if all tie)."""
     vals = [e[column] for e in entries if e.get(column) is not None and not e.get("gt_scale")]
-    return min(vals) if len(vals) > 1 else None
+    return min(vals) if len(vals) > 1 and min(vals) < max(vals) else None
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> list[str]:
@@ -634,10 +656,10 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
     lines = [f"# {info['preset']}: {info['title']}", ""]
     lines.append(
         f"Data `{info['data']}`, split `{split['name']}` (train {' '.join(split['train'])}; "
-        f"test {' '.join(split['test'])}); {len(seeds)} seed{'s' if len(seeds) != 1 else ''} "
-        f"({', '.join(map(str, seeds))}); "
-        + (f"{epochs} epoch{'s' if epochs != 1 else ''}" if epochs is not None else "each config's epochs")
-        + (f"; overrides: {', '.join(info['overrides'])}" if info["overrides"] else "") + "."
+        f"test {' '.join(split['test'])}); {_plural(len(seeds), 'seed')} ({', '.join(map(str, seeds))}); "
+        + (_plural(epochs, "epoch") if epochs is not None else "each config's epochs")
+        + (f"; overrides: {', '.join(info['overrides'])}" if info["overrides"] else "")
+        + (f"; only {', '.join(info['configs'])} of the preset" if info.get("partial") else "") + "."
     )
     lines.append("")
 
@@ -654,16 +676,22 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
                                   if k in ("rpe_trans", "rpe_rot")]
     lines += _table(header, _metric_rows(summary, rpe, lambda e: [str(e["label"])]))
 
-    test_lines = _per_test_sequence(summary, per_sequence, split["test"])
-    lines += ["", "Per test sequence (mean over seeds):", "", *test_lines]
+    if len(split["test"]) > 1:
+        test_lines = _per_test_sequence(summary, per_sequence, split["test"])
+        lines += ["", "Per test sequence (mean over seeds):", "", *test_lines]
 
     lines += ["", "Notes:", ""]
     lines.append(
-        "- " + ("mean ± std over seeds" if len(seeds) > 1 else "one seed, so no std") + "; each value is the mean "
-        "over the sequences of the set; t_rel [%] and r_rel [deg/100 m] are the KITTI devkit's errors over "
-        "segments of 100-800 m; ATE is the RMSE after SE(3) alignment; lowest values in bold (classical VO "
-        "with ground-truth scale excluded)."
+        "- " + ("mean ± std over seeds" if len(seeds) > 1 else "one seed, so no std")
+        + "; each value is the mean over the sequences of the set (for t_rel and r_rel, over those of "
+        "100 m or more); t_rel [%] and r_rel [deg/100 m] are the KITTI devkit's errors over segments of "
+        "100-800 m; ATE is the RMSE after SE(3) alignment; lowest values in bold (classical VO with "
+        "ground-truth scale excluded)."
     )
+    defining = [o for o in info["overrides"] if o.partition("=")[0].strip() in ROW_DEFINING]
+    if defining:
+        lines.append(f"- the overrides {', '.join(defining)} apply to every configuration: rows keep their "
+                     "presets' names, parameter counts and data fractions are those of the overridden configs.")
     undefined = sorted({r["sequence"] for r in per_sequence if r["t_rel"] is None})
     if undefined:
         lines.append(

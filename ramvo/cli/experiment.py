@@ -26,11 +26,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default=None,
                    help="paper, shared-subset or synthetic (default: paper for full KITTI, shared-subset "
                         "for the project's KITTI excerpt, synthetic otherwise)")
-    p.add_argument("--seeds", type=int, default=1, metavar="N", help="train each config with seeds 0..N-1 (default 1)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="train each config with seeds 0..N-1 (default 1)")
     p.add_argument("--out", required=True, help="experiment folder (runs, predictions, results.*)")
     p.add_argument("--epochs", type=int, default=None, help="epochs of every config (default: the config's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of every config (repeatable), e.g. --set batch_size=32")
+    p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
+                   help="only these configs of the preset (default: all), e.g. to run a table in parts")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--cache", default=None, help="preprocessing cache folder (default: ~/.cache/ramvo)")
     p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)
@@ -50,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         split=args.split,
         epochs=args.epochs,
         overrides=tuple(args.overrides),
+        configs=tuple(args.configs),
         device=args.device,
         cache_dir=Path(args.cache) if args.cache else None,
         progress=not args.no_progress,
@@ -57,8 +61,10 @@ def run(args: argparse.Namespace) -> int:
     ))
     print(res.markdown)
     reused = len(res.runs) - res.trained
-    print(f"{res.preset.name}: {len(res.runs)} runs ({res.trained} trained or resumed, {reused} reused), "
-          f"{len(res.preset.baselines)} baselines, wall time {_duration(res.seconds)}; "
+    runs = f"{len(res.runs)} run{'' if len(res.runs) == 1 else 's'}"
+    baselines = f"{len(res.preset.baselines)} baseline{'' if len(res.preset.baselines) == 1 else 's'}"
+    print(f"{res.preset.name}: {runs} ({res.trained} trained or resumed, {reused} reused), "
+          f"{baselines}, wall time {_duration(res.seconds)}; "
           f"results in {res.files['md']}, {res.files['csv'].name}, {res.files['json'].name}")
     return 0
 

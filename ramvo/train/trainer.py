@@ -32,10 +32,10 @@ import logging
 import math
 import signal
 import time
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import torch
@@ -139,6 +139,18 @@ class Trainer:
         self.best: dict[str, Any] = {"metric": "", "value": None, "epoch": -1}
         self._writer: Any = None
         self._last_save = time.monotonic()
+        # running sums of the current epoch's step logs (checkpointed, so a mid-epoch resume
+        # reports the same epoch means)
+        self._epoch_sums: dict[str, float] = {}
+        self._epoch_count = 0
+        # Ctrl-C/SIGTERM during an update is deferred to the end of that update, and the RNG
+        # state of the last batch boundary is what an interrupt checkpoint records: a resume
+        # then replays exactly what the uninterrupted run would have done
+        self._in_step = False
+        self._stop_requested = False
+        self._half_step = False
+        self._boundary_rng: dict[str, Any] | None = None
+        self._init_state: dict[str, Any] | None = None  # the --init-from checkpoint, loaded early
 
     # ------------------------------------------------------------------ setup
     def _prepare_run_dir(self) -> None:
@@ -152,8 +164,17 @@ class Trainer:
         if self.opt.resume and not last.exists():
             raise TrainError(f"--resume: no checkpoint at {last}; start without --resume")
         if self.dist.is_main:
+            # only checked here: the folder is created once the data and model are known good
+            check_output_dir(self.run_dir, "run folder", create=False)
+        # a bad --init-from (unreadable, unsafe, newer format) fails before the data is prepared
+        self._init_state = load_checkpoint(self.opt.init_from) if self.opt.init_from is not None else None
+
+    def _make_run_dir(self) -> None:
+        if self.dist.is_main:
             check_output_dir(self.run_dir, "run folder")
             self.ckpt_dir.mkdir(exist_ok=True)
+            for stale in self.ckpt_dir.glob(".*.pt.*.tmp"):  # temp files of a killed run
+                stale.unlink(missing_ok=True)
 
     def _load_data(self) -> None:
         from ..data.cache import build_cache
@@ -196,7 +217,8 @@ class Trainer:
         np.random.seed(self.cfg.seed % (2**32))
         self.model = build_model(self.cfg).to(self.device)
         if self.opt.init_from is not None:
-            state = load_checkpoint(self.opt.init_from)
+            state = self._init_state if self._init_state is not None else load_checkpoint(self.opt.init_from)
+            self._init_state = None
             try:
                 self.model.load_state_dict(state["model"], strict=True)
             except RuntimeError as exc:
@@ -244,11 +266,13 @@ class Trainer:
         self.step = int(state["step"])
         self.best = dict(state["best"])
         self.history = list(state.get("history", []))
+        self._epoch_sums = {str(k): float(v) for k, v in state.get("epoch_sums", {}).items()}
+        self._epoch_count = int(state.get("epoch_count", 0))
         set_rng_state(state["rng"])
         log.info("resumed %s at epoch %d, batch %d", self.run_dir, self.epoch, self.batch)
 
     # ------------------------------------------------------------ checkpoints
-    def state(self) -> dict[str, Any]:
+    def state(self, rng: dict[str, Any] | None = None) -> dict[str, Any]:
         return {
             "config": self.cfg.to_dict(),
             "model": self.model.state_dict(),
@@ -261,16 +285,19 @@ class Trainer:
             "batch": self.batch,
             "step": self.step,
             "best": dict(self.best),
-            "rng": rng_state(),
+            "rng": rng if rng is not None else rng_state(),
             "history": list(self.history),
+            "epoch_sums": dict(self._epoch_sums),
+            "epoch_count": self._epoch_count,
             "split": self.opt.split,
             "preprocess": self.settings.to_dict(),
         }
 
-    def save(self, name: str = "last.pt") -> Path:
+    def save(self, name: str = "last.pt", rng: dict[str, Any] | None = None) -> Path:
         path = self.ckpt_dir / name
         if self.dist.is_main:
-            save_checkpoint(path, self.state())
+            self._check_finite_weights()
+            save_checkpoint(path, self.state(rng))
         self._last_save = time.monotonic()
         return path
 
@@ -304,7 +331,8 @@ class Trainer:
         cfg = self.cfg
         pair = pair.to(self.device, non_blocking=True)
         target = target.to(self.device, non_blocking=True)
-        pose, log_probs, baselines, states, actions, stds = self.forward(pair)
+        with self._non_finite_guard():
+            pose, log_probs, baselines, states, actions, stds = self.forward(pair)
         per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
         loss_sup = per_sample.mean()
         reward = reward_from_loss(per_sample)
@@ -319,11 +347,9 @@ class Trainer:
             # keep the locator/baseliner in the graph (DDP) without changing them
             total = total + 0.0 * (log_probs.sum() + baselines.sum())
         if not torch.isfinite(loss_sup):
-            raise TrainError(
-                f"non-finite loss ({float(loss_sup)}) at epoch {self.epoch} batch {self.batch} (step {self.step}); "
-                f"the last good checkpoint is kept in {self.ckpt_dir}; try a lower --set lr=..., "
-                "--set grad_clip=1.0, or --detect-anomaly to find the operation"
-            )
+            raise self._non_finite(f"loss ({float(loss_sup.detach())})")
+        if not torch.isfinite(total):
+            raise self._non_finite(f"policy loss ({float(total.detach())})")
         self.opt_sup.zero_grad(set_to_none=True)
         if self.opt_rl is not None:
             self.opt_rl.zero_grad(set_to_none=True)
@@ -338,8 +364,8 @@ class Trainer:
         if rl_on and cfg.rl == "ppo":
             core = self.model
             self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward)
-            logs.update(
-                ppo_refine(
+            with self._non_finite_guard():
+                ppo_logs = ppo_refine(
                     self.memory,
                     core.locator.distribution,
                     lambda s: core.baseliner(s),
@@ -351,7 +377,10 @@ class Trainer:
                     max_grad_norm=cfg.grad_clip,
                     parameters=self.pol_params,
                 )
-            )
+            bad = sorted(k for k, v in ppo_logs.items() if isinstance(v, float) and not math.isfinite(v))
+            if bad:
+                raise self._non_finite(f"PPO {', '.join(bad)}")
+            logs.update(ppo_logs)
         self.step += 1
         logs.update(
             loss=float(loss_sup.detach()),
@@ -363,14 +392,47 @@ class Trainer:
             logs["policy_std"] = float(stds.mean().detach())
         return logs
 
+    def _non_finite(self, what: str) -> TrainError:
+        """The error that stops training at the current update (numbered from 1)."""
+        return TrainError(
+            f"non-finite {what} at step {self.step + 1} (epoch {self.epoch + 1}, batch {self.batch + 1}); "
+            f"{self._kept()}; try a lower --set lr=..., --set grad_clip=1.0, or --detect-anomaly to find "
+            "the operation"
+        )
+
+    def _kept(self) -> str:
+        last = self.ckpt_dir / "last.pt"
+        return f"the last good checkpoint {last} is kept" if last.exists() else "no checkpoint was written yet"
+
+    @contextmanager
+    def _non_finite_guard(self) -> Iterator[None]:
+        """NaN weights reach the policy's Normal distribution, whose check raises ValueError."""
+        try:
+            yield
+        except ValueError as exc:
+            if "invalid values" not in str(exc):
+                raise
+            raise self._non_finite("policy parameters (the glimpse distribution got NaN)") from None
+
+    def _check_finite_weights(self) -> None:
+        bad = [n for n, p in self.model.named_parameters() if not bool(torch.isfinite(p).all())]
+        if bad:
+            raise TrainError(
+                f"the weights became non-finite by step {self.step} ({', '.join(bad[:3])}"
+                f"{'...' if len(bad) > 3 else ''}); not saved: {self._kept()}; try a lower --set lr=..., "
+                "--set grad_clip=1.0, or --detect-anomaly"
+            )
+
     def train_epoch(self) -> dict[str, float]:
         from tqdm import tqdm
 
         self.model.train()
         batches = self._batches()
         start = self.batch
-        sums: dict[str, float] = {}
-        count = 0
+        if start == 0:
+            self._epoch_sums, self._epoch_count = {}, 0
+        sums = self._epoch_sums
+        self._boundary_rng = rng_state()
         loader = self._loader(batches[start:])
         bar = tqdm(
             total=len(batches),
@@ -383,11 +445,18 @@ class Trainer:
         anomaly = torch.autograd.detect_anomaly() if self.opt.detect_anomaly else nullcontext()
         with anomaly, bar:
             for pair, target in loader:
-                logs = self.train_step(pair, target)
-                self.batch += 1
-                count += 1
-                for k, v in logs.items():
-                    sums[k] = sums.get(k, 0.0) + v
+                self._in_step = True
+                try:
+                    logs = self.train_step(pair, target)
+                    self.batch += 1
+                    self._epoch_count += 1
+                    for k, v in logs.items():
+                        sums[k] = sums.get(k, 0.0) + v
+                    self._boundary_rng = rng_state()
+                finally:
+                    self._in_step = False
+                if self._stop_requested:
+                    raise KeyboardInterrupt
                 bar.update(1)
                 bar.set_postfix(loss=f"{logs['loss']:.4f}", R=f"{logs['reward']:.3f}")
                 if self._writer is not None and self.step % 10 == 0:
@@ -395,7 +464,7 @@ class Trainer:
                         self._writer.add_scalar(f"train_step/{k}", v, self.step)
                 if time.monotonic() - self._last_save > self.opt.checkpoint_seconds:
                     self.save()
-        means = {k: D.all_reduce_mean(v / max(count, 1), self.dist) for k, v in sums.items()}
+        means = {k: D.all_reduce_mean(v / max(self._epoch_count, 1), self.dist) for k, v in sums.items()}
         return means
 
     # ------------------------------------------------------------- validation
@@ -443,6 +512,7 @@ class Trainer:
         self._prepare_run_dir()
         self._load_data()
         self._build()
+        self._make_run_dir()
         if self.opt.resume:
             self._restore()
         if self.opt.deterministic:
@@ -457,25 +527,36 @@ class Trainer:
             except Exception:  # noqa: BLE001 - TensorBoard is optional at run time
                 self._writer = None
         interrupted = False
-        old_handler = signal.getsignal(signal.SIGTERM)
+        signals = (signal.SIGINT, signal.SIGTERM)
+        old_handlers = {s: signal.getsignal(s) for s in signals}
+        # between the end of an epoch's batches and its last.pt: what to save if interrupted there
+        closing: tuple[int, int, dict[str, Any], int, dict[str, Any] | None] | None = None
 
-        def _term(signum: int, frame: Any) -> None:  # SIGTERM behaves like Ctrl-C
+        def _interrupt(signum: int, frame: Any) -> None:  # SIGTERM behaves like Ctrl-C
+            if self._in_step and not self.dist.enabled:
+                if not self._stop_requested:
+                    self._stop_requested = True  # stop after this update
+                    return
+                self._half_step = True  # a second Ctrl-C stops at once, inside the update
             raise KeyboardInterrupt
 
         if self.dist.is_main:
             try:
-                signal.signal(signal.SIGTERM, _term)
-            except ValueError:
+                for s in signals:
+                    signal.signal(s, _interrupt)
+            except ValueError:  # not the main thread
                 pass
         try:
             while self.epoch < self.epochs:
                 t0 = time.monotonic()
+                rl_this_epoch = self.rl_active()
                 train_logs = self.train_epoch()
+                closing = (self.epoch, self.batch, dict(self.best), len(self.history), self._boundary_rng)
                 self.epoch += 1
                 self.batch = 0
                 record: dict[str, Any] = {"epoch": self.epoch, "step": self.step, **train_logs}
                 record["seconds"] = time.monotonic() - t0
-                record["rl"] = self.rl_active()
+                record["rl"] = rl_this_epoch
                 do_val = self.dist.is_main and (self.epoch % max(1, self.cfg.val_every) == 0 or self.epoch == self.epochs)
                 if do_val and self.val_sets:
                     record.update(self.validate())
@@ -488,21 +569,35 @@ class Trainer:
                 self.history.append(record)
                 if self.dist.is_main:
                     self._log_epoch(record)
-                    self.save("last.pt")
+                    # best.pt before last.pt: a run killed in between redoes this epoch's end on resume
                     if self.best["epoch"] == self.epoch or not (self.ckpt_dir / "best.pt").exists():
                         self.save("best.pt")
+                    self.save("last.pt")
+                closing = None
+                self._boundary_rng = None  # the state of last.pt is the current one until the next batch
                 if self.opt.on_epoch_end is not None:
                     self.opt.on_epoch_end(record)
         except KeyboardInterrupt:
             interrupted = True
             if self.dist.is_main:
-                path = self.save("last.pt")
+                last = self.ckpt_dir / "last.pt"
+                if self._half_step:  # a second Ctrl-C inside an update: its state is half-applied
+                    kept = f"kept the previous checkpoint {last}" if last.exists() else "no checkpoint was saved"
+                    log.warning("interrupted during an update: %s (resume with --resume)", kept)
+                    raise
+                rng = self._boundary_rng
+                if closing is not None:  # during validation or the epoch's saves: redo them on resume
+                    self.epoch, self.batch, self.best, rng = closing[0], closing[1], closing[2], closing[4]
+                    del self.history[closing[3]:]
+                path = self.save("last.pt", rng=rng)
                 log.warning("interrupted: checkpoint saved to %s (resume with --resume)", path)
             raise
         finally:
+            self._in_step = False
             if self.dist.is_main:
                 try:
-                    signal.signal(signal.SIGTERM, old_handler)
+                    for s, h in old_handlers.items():
+                        signal.signal(s, h)
                 except ValueError:
                     pass
             if self._writer is not None:
@@ -513,8 +608,11 @@ class Trainer:
         return TrainResult(self.run_dir, self.ckpt_dir / "last.pt", self.ckpt_dir / "best.pt", self.history)
 
     def _log_epoch(self, record: dict[str, Any]) -> None:
-        with open(self.run_dir / "history.jsonl", "a", encoding="utf-8") as fh:
-            fh.write(json.dumps({k: _jsonable(v) for k, v in record.items()}) + "\n")
+        # rewritten whole (temp file + rename) from the history that the checkpoints hold, so
+        # that a killed or resumed run never leaves a half or a repeated line
+        with atomic_open(self.run_dir / "history.jsonl", encoding="utf-8") as fh:
+            for rec in self.history:
+                fh.write(json.dumps({k: _jsonable(v) for k, v in rec.items()}) + "\n")
         if self._writer is not None:
             for k, v in record.items():
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None and math.isfinite(v):

@@ -1,0 +1,226 @@
+"""``ramvo experiment``: every preset end to end on tiny data, reuse, resume and errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import tiny_overrides
+from ramvo.configs import get_config
+from ramvo.errors import ConfigError, DataError, ExperimentError
+from ramvo.experiment import EXPERIMENTS, ExperimentOptions, default_split, run_experiment
+
+# hidden, height and width reach deepvo-small too
+OVERRIDES = tuple(tiny_overrides())
+
+
+def _opts(data: Path, out: Path, cache: Path, preset: str, **kw: object) -> ExperimentOptions:
+    base: dict[str, object] = dict(preset=preset, data=data, out=out, seeds=1, epochs=1, overrides=OVERRIDES,
+                                   device="cpu", cache_dir=cache, progress=False, max_batches_per_epoch=1)
+    base.update(kw)
+    return ExperimentOptions(**base)  # type: ignore[arg-type]
+
+
+def _mtimes(out: Path) -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for p in sorted((out / "runs").glob("*/checkpoints/*.pt"))}
+
+
+@pytest.fixture(scope="module")
+def experiments(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFactory):
+    """Each preset run once, one seed, one epoch of one batch."""
+    done = {}
+    for name in EXPERIMENTS:
+        out = tmp_path_factory.mktemp(f"exp-{name}")
+        done[name] = (out, run_experiment(_opts(tiny_data, out, cache_dir, name)))
+    return done
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_preset_writes_results_and_reuses_runs(name, experiments, tiny_data, cache_dir):
+    out, res = experiments[name]
+    preset = EXPERIMENTS[name]
+    n_rows = (len(preset.configs) + len(preset.baselines)) * 2  # x {train, test}
+    assert len(res.rows) == n_rows
+    assert {r["status"] for r in res.runs} == {"trained"}
+    assert len(res.runs) == len(preset.configs)
+
+    with open(out / "results.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == n_rows
+    assert {r["set"] for r in rows} == {"train", "test"}
+    assert all(float(r["ate"]) >= 0 and float(r["rpe_trans"]) >= 0 for r in rows)
+    assert all(r["t_rel"] == "" for r in rows)  # 12-frame sequences: no 100 m segment
+    assert {r["sequences"] for r in rows if r["set"] == "train"} == {"00 01"}
+    data = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert data["split"]["name"] == "synthetic" and data["seeds"] == [0]
+    assert [s["config"] for s in data["summary"]] == list(preset.entries)
+    md = (out / "results.md").read_text(encoding="utf-8")
+    assert md == res.markdown
+    for key in preset.entries:
+        assert f"| {preset.label(key)} |" in md
+    assert "undefined for sequences shorter than 100 m" in md
+    assert "the overrides hidden=32, glimpses=3 apply to every configuration" in md
+    for run in res.runs:
+        folder = Path(run["run"])
+        assert folder.parent == out / "runs" and folder.name.startswith(run["config"] + "-")
+        assert folder.name.endswith(run["config_hash"])
+        assert sorted(p.name for p in (folder / "pred").glob("*.txt")) == ["00.txt", "01.txt", "02.txt"]
+        assert (folder / "evaluation.json").exists()
+
+    before = _mtimes(out)
+    again = run_experiment(_opts(tiny_data, out, cache_dir, name))
+    assert {r["status"] for r in again.runs} == {"reused"}
+    assert _mtimes(out) == before
+    assert again.rows == res.rows
+
+
+def test_each_seed_and_epoch_count_is_its_own_run(tiny_data, tmp_path):
+    from ramvo.experiment import _plan_runs
+
+    preset = EXPERIMENTS["reinforce-vs-ppo"]
+    opts = _opts(tiny_data, tmp_path, tmp_path, preset.name, seeds=3, epochs=7)
+    runs = _plan_runs(preset, opts, tmp_path / "runs")
+    assert [(r.key, r.seed) for r in runs] == [(c, s) for c in preset.configs for s in range(3)]
+    assert all(r.config.epochs == 7 and r.config.seed == r.seed and r.config.hidden == 32 for r in runs)
+    assert len({r.folder for r in runs}) == 6
+    assert all(r.folder.name == f"{r.key}-{r.config.config_hash()}" for r in runs)
+    longer = _plan_runs(preset, _opts(tiny_data, tmp_path, tmp_path, preset.name, seeds=3, epochs=8),
+                        tmp_path / "runs")
+    assert not {r.folder for r in runs} & {r.folder for r in longer}
+
+
+def test_mean_and_std_over_seeds_in_the_table():
+    from ramvo.experiment import _rows, _summary, format_markdown
+
+    preset = EXPERIMENTS["reinforce-vs-ppo"]
+    cfg = get_config("ppo-1024", OVERRIDES)
+    metrics = {"t_rel": None, "r_rel": None, "rpe_trans": 0.1, "rpe_rot": 0.2}
+    per_sequence = [
+        {"config": key, "seed": seed, "set": s, "sequence": seq, **metrics,
+         "ate": 1.0 + seed + (key == "glimpses-8")}
+        for key in preset.configs for seed in (0, 1) for s, seq in (("train", "00"), ("test", "02"))
+    ]
+    # a second, long test sequence (t_rel defined), only in the per-sequence table and the test means
+    per_sequence += [{"config": key, "seed": seed, "set": "test", "sequence": "03", **metrics,
+                      "t_rel": 5.0 + seed, "r_rel": 2.0, "ate": 1.0 + seed + (key == "glimpses-8")}
+                     for key in preset.configs for seed in (0, 1)]
+    runs = [{"config": k, "seed": s, "run": f"runs/{k}-{s}", "config_hash": "abc", "status": "trained"}
+            for k in preset.configs for s in (0, 1)]
+    rows = _rows(preset, per_sequence, {k: cfg for k in preset.configs}, runs)
+    summary = _summary(preset, rows)
+    ppo = summary[1]
+    assert ppo["test_ate"] == pytest.approx(1.5) and ppo["test_ate_std"] == pytest.approx(2 ** -0.5)
+    assert ppo["train_t_rel"] is None and ppo["train_t_rel_std"] is None
+    assert ppo["test_t_rel"] == pytest.approx(5.5)  # the mean over the sequences where it is defined
+    info = {"preset": preset.name, "title": preset.title, "data": "d", "seeds": [0, 1], "epochs": 3,
+            "overrides": [], "constant_step_m": 1.0,
+            "split": {"name": "paper", "train": ["00"], "val": ["02"], "test": ["02", "03"]}}
+    md = format_markdown(info, summary, per_sequence, preset)
+    assert "| REINFORCE 1024 |" in md and "**1.500** ± 0.707" in md and "2.500 ± 0.707" in md
+    assert "2 seeds (0, 1)" in md and "mean ± std over seeds" in md
+    assert "| Method | Data % | Seq. 02 RPE [m] | Seq. 02 RPE [deg] | Seq. 03 t_rel [%] |" in md
+    assert "undefined for sequences shorter than 100 m (00 02)" in md
+
+
+def test_baselines_preset_notes_gt_scale(experiments):
+    out, res = experiments["baselines"]
+    assert "ground truth" in res.markdown and "classical VO (GT scale)" in res.markdown
+    kinds = {s["config"]: s["kind"] for s in res.summary}
+    assert kinds == {"ppo-256": "ramvo", "deepvo-small": "deepvo", "classical": "baseline",
+                     "constant": "baseline", "zero": "baseline"}
+    zero = next(s for s in res.summary if s["config"] == "zero")
+    const = next(s for s in res.summary if s["config"] == "constant")
+    assert zero["params"] == 0 and zero["n_seeds"] == 1 and zero["test_ate_std"] is None
+    assert const["test_rpe_trans"] < zero["test_rpe_trans"]
+    for name in ("classical", "constant", "zero"):
+        assert (out / "baselines" / name / "pred" / "02.txt").exists()
+
+
+def test_lost_evaluation_is_redone_without_training(experiments, tiny_data, cache_dir):
+    out, res = experiments["table3"]
+    folder = Path(res.runs[0]["run"])
+    (folder / "evaluation.json").unlink()
+    (folder / "pred" / "02.txt").unlink()
+    before = _mtimes(out)
+    again = run_experiment(_opts(tiny_data, out, cache_dir, "table3"))
+    assert [r["status"] for r in again.runs] == ["reused"] * 3
+    assert _mtimes(out) == before
+    assert (folder / "pred" / "02.txt").exists()
+    assert again.rows == res.rows
+
+
+def test_unfinished_run_is_resumed(tiny_data, cache_dir, tmp_path):
+    from ramvo.train.checkpoint import load_checkpoint
+    from ramvo.train.trainer import TrainOptions, train
+
+    cfg = get_config("glimpses-8", OVERRIDES).replace(seed=0, epochs=2)
+    folder = tmp_path / "runs" / f"glimpses-8-{cfg.config_hash()}"
+    train(cfg, TrainOptions(data=tiny_data, split="synthetic", out=folder, epochs=1, cache_dir=cache_dir,
+                            progress=False, device="cpu", max_batches_per_epoch=1))
+    assert load_checkpoint(folder / "checkpoints" / "last.pt")["epoch"] == 1
+    res = run_experiment(_opts(tiny_data, tmp_path, cache_dir, "reinforce-vs-ppo", epochs=2,
+                               configs=("glimpses-8",)))
+    assert [(r["config"], r["status"]) for r in res.runs] == [("glimpses-8", "resumed")]
+    assert load_checkpoint(folder / "checkpoints" / "last.pt")["epoch"] == 2
+    assert [s["config"] for s in res.summary] == ["glimpses-8"]
+
+
+def test_cli_prints_table_and_wall_time(experiments, tiny_data, cache_dir, capsys):
+    from ramvo.cli import main
+
+    out, _ = experiments["table2"]
+    argv = ["experiment", "--preset", "table2", "--data", str(tiny_data), "--out", str(out), "--epochs", "1",
+            "--cache", str(cache_dir), "--device", "cpu", "--no-progress", "--max-batches", "1"]
+    for o in OVERRIDES:
+        argv += ["--set", o]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "| 1 glimpse at center |" in text and "| 12 glimpses |" in text
+    assert "6 runs (0 trained or resumed, 6 reused)" in text and "wall time" in text
+
+
+def test_default_split(tiny_data, tmp_path):
+    assert default_split(tiny_data) == "synthetic"
+    for names, expected in ((["00", "02", "05", "07"], "shared-subset"),
+                            ([f"{i:02d}" for i in range(11)], "paper")):
+        root = tmp_path / expected
+        for n in names:
+            (root / "sequences" / n / "image_0").mkdir(parents=True)
+        assert default_split(root) == expected
+
+
+@pytest.mark.parametrize(
+    "changes, error, words",
+    [
+        ({"preset": "table9"}, ExperimentError, "table2"),
+        ({"seeds": 0}, ExperimentError, "--seeds"),
+        ({"epochs": 0}, ExperimentError, "--epochs"),
+        ({"overrides": ("seed=3",)}, ExperimentError, "--seeds"),
+        ({"overrides": ("epochs=3",)}, ExperimentError, "--epochs"),
+        ({"overrides": ("hiden=3",)}, ConfigError, "hiden"),
+        ({"split": "nope"}, DataError, "nope"),
+        ({"configs": ("ppo-256", "deepvo")}, ExperimentError, "deepvo"),
+    ],
+)
+def test_bad_options_fail_before_any_work(changes, error, words, tiny_data, cache_dir, tmp_path):
+    out = tmp_path / "exp"
+    opts = _opts(tiny_data, out, cache_dir, changes.pop("preset", "table3"), **changes)
+    with pytest.raises(error, match=words):
+        run_experiment(opts)
+    assert not out.exists()
+
+
+def test_missing_data_folder(tmp_path, cache_dir):
+    with pytest.raises(DataError, match="does not exist"):
+        run_experiment(_opts(tmp_path / "nowhere", tmp_path / "exp", cache_dir, "table3"))
+
+
+def test_cli_error_is_one_line(tmp_path, capsys):
+    from ramvo.cli import main
+
+    rc = main(["experiment", "--preset", "table9", "--data", str(tmp_path), "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and "\n" not in err and err.startswith("ramvo experiment: error: unknown experiment preset")
