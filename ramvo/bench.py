@@ -411,7 +411,8 @@ def bench_row(name: str, engine: str, options: BenchOptions) -> dict[str, Any]:
     torch.manual_seed(cfg.seed)
     model = build_model(cfg).eval()
     fmt = torch.channels_last if _channels_last(cfg) else torch.contiguous_format
-    model = model.to(memory_format=fmt)
+    if _channels_last(cfg):  # RAM-VO keeps its own layout (channels-last patch CNNs)
+        model = model.to(memory_format=fmt)
     run = _engine(model, cfg, engine, threads)
     if engine == "onnx":
         from .export import max_abs_diff
@@ -757,14 +758,14 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
 
 def _ratios(models: Sequence[dict[str, Any]]) -> list[str]:
     """Best batch-1 latency of every RAM-VO config against every baseline's best."""
-    best: dict[str, tuple[float, str]] = {}
+    best: dict[str, tuple[float, str, float | None]] = {}
     for r in models:
         lat = r.get("latency_ms")
         if lat is None:
             continue
         name = str(r["config"])
         if name not in best or lat < best[name][0]:
-            best[name] = (lat, str(r.get("engine")))
+            best[name] = (lat, str(r.get("engine")), r.get("latency_ms_min"))
     model_of = {str(r["config"]): r.get("model") for r in models}
     baselines = [n for n in best
                  if model_of.get(n) in (DEEPVO, CLASSICAL) or n in (DEEPVO, CLASSICAL)]
@@ -772,6 +773,9 @@ def _ratios(models: Sequence[dict[str, Any]]) -> list[str]:
     lines = []
     for b in baselines:
         for o in ours:
-            lines.append(f"{b} ({best[b][1]}) / {o} ({best[o][1]}) batch-1 latency: "
-                         f"{best[b][0] / best[o][0]:.1f}x")
+            line = (f"{b} ({best[b][1]}) / {o} ({best[o][1]}) batch-1 latency: "
+                    f"{best[b][0] / best[o][0]:.1f}x")
+            if best[b][2] and best[o][2]:
+                line += f" (of the fastest runs: {best[b][2] / best[o][2]:.1f}x)"
+            lines.append(line)
     return [""] + lines if lines else []
