@@ -25,6 +25,8 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output file") -
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
         raise RamvoError(f"{what} {p} is a folder; give a file name such as {p / 'out.txt'}")
+    if parent.exists() and not parent.is_dir():
+        raise RamvoError(f"cannot write {what} {p}: {parent} is a file, not a folder")
     if not parent.is_dir():
         raise RamvoError(f"cannot write {what} {p}: folder {parent} does not exist (create it first)")
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -32,11 +34,24 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output file") -
     return p
 
 
-def check_output_dir(path: str | os.PathLike[str], what: str = "output folder") -> Path:
-    """Create ``path`` (and parents) if needed and check it is a writable folder."""
+def check_output_dir(path: str | os.PathLike[str], what: str = "output folder", create: bool = True) -> Path:
+    """Create ``path`` (and parents) if needed and check it is a writable folder.
+
+    With ``create=False`` nothing is created: it only checks that ``path`` is a
+    writable folder or could be created (its nearest existing ancestor is a
+    writable folder), so a command can fail before any work without leaving
+    an empty folder behind.
+    """
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise RamvoError(f"{what} {p} exists and is not a folder; choose another path")
+    if not create:
+        ancestor = p if p.exists() else next((a for a in p.absolute().parents if a.exists()), Path("/"))
+        if not ancestor.is_dir():
+            raise RamvoError(f"cannot create {what} {p}: {ancestor} is a file, not a folder")
+        if not os.access(ancestor, os.W_OK | os.X_OK):
+            raise RamvoError(f"cannot create {what} {p}: folder {ancestor} is not writable")
+        return p
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -44,6 +59,18 @@ def check_output_dir(path: str | os.PathLike[str], what: str = "output folder") 
     if not os.access(p, os.W_OK | os.X_OK):
         raise RamvoError(f"{what} {p} is not writable")
     return p
+
+
+_UMASK: list[int] = []
+
+
+def _umask() -> int:
+    """The process umask (read once; os.umask can only be read by setting it)."""
+    if not _UMASK:
+        mask = os.umask(0o022)
+        os.umask(mask)
+        _UMASK.append(mask)
+    return _UMASK[0]
 
 
 @contextlib.contextmanager
@@ -56,6 +83,10 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = Path(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    try:  # mkstemp makes the file private (0600); give it the mode an ordinary open() would
+        os.fchmod(fd, 0o666 & ~_umask())
+    except (AttributeError, OSError):  # pragma: no cover - not POSIX
+        pass
     os.close(fd)
     tmp = Path(tmp_name)
     try:

@@ -33,6 +33,19 @@ def run(args: argparse.Namespace) -> int:
 
         raise PredictError("--batch-size must be at least 1")
 
+    # the input is checked before the (slow) model load
+    if args.images:
+        from ramvo.data.kitti import read_image_folder
+
+        frames = read_image_folder(Path(args.images))
+        if len(frames) < 2:
+            from ramvo.errors import PredictError
+
+            raise PredictError(f"image folder {args.images} holds {len(frames)} frame; "
+                               "at least 2 are needed to estimate motion")
+    else:
+        _check_video(Path(args.video))
+
     from ramvo.predict import Odometry, iter_video, video_frame_count
 
     if args.engine == "onnx":
@@ -42,9 +55,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         vo = Odometry.from_checkpoint(args.checkpoint, device=args.device)
     if args.images:
-        from ramvo.data.kitti import read_image_folder
-
-        frames = read_image_folder(Path(args.images))
         total = len(frames)
         source = frames
     else:
@@ -64,6 +74,21 @@ def run(args: argparse.Namespace) -> int:
         write_glimpses(gl, pred.locations, vo.config.height, vo.config.width)
     print(f"{len(pred.poses)} poses written to {out}")
     return 0
+
+
+def _check_video(path) -> None:  # type: ignore[no-untyped-def]
+    import cv2
+
+    from ramvo.errors import PredictError
+
+    if not path.is_file():
+        raise PredictError(f"video {path} does not exist")
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise PredictError(f"cannot open video {path} (unsupported format or not a video)")
+    finally:
+        cap.release()
 
 
 def write_glimpses(path, locations, height: int, width: int) -> None:  # type: ignore[no-untyped-def]

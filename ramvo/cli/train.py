@@ -22,6 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="deterministic algorithms and no loader workers (bit-identical resume)")
     p.add_argument("--detect-anomaly", action="store_true", help="torch autograd anomaly detection")
     p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--checkpoint-seconds", type=float, default=120.0, help=argparse.SUPPRESS)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -29,9 +30,17 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ramvo.configs import get_config
+
+    from ramvo.data.splits import get_split
+    from ramvo.fileio import check_output_dir
+
+    # before importing torch, so that a typo fails at once: the config, the data folder, the run folder
+    cfg = get_config(args.config, args.overrides)
+    get_split(args.split, Path(args.data))
+    check_output_dir(Path(args.out), "run folder", create=False)
+
     from ramvo.train.trainer import TrainOptions, train
 
-    cfg = get_config(args.config, args.overrides)
     opts = TrainOptions(
         data=Path(args.data),
         split=args.split,
@@ -44,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         deterministic=args.deterministic,
         detect_anomaly=args.detect_anomaly,
         max_batches_per_epoch=args.max_batches,
+        checkpoint_seconds=args.checkpoint_seconds,
         init_from=Path(args.init_from) if args.init_from else None,
     )
     res = train(cfg, opts)

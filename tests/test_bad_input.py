@@ -1,0 +1,429 @@
+"""Bad input never crashes or writes anything: every command, through the CLI, in a subprocess.
+
+Each case checks that ``ramvo CMD`` exits with status 1, that stderr is a few
+lines at most with no traceback, ends with ``ramvo CMD: error: ...`` and names
+the offending file, key or value, and that no output was created. Cases about
+the output path also check that the command failed before any work (no cache
+built, no checkpoint loaded, no progress bar).
+
+Unreadable paths are paths *inside a regular file*: chmod 000 does not stop
+root. Checkpoints that must never be loaded are made of a pickled object whose
+``__reduce__`` creates a marker file: the marker must never appear.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import tiny_overrides
+
+TINY = [a for o in tiny_overrides() for a in ("--set", o)]
+#: a command that fails before any work must not take longer than this (a loaded machine
+#: needs a few seconds just to import torch)
+FAST_S = 30.0
+
+
+def ramvo(*args: object, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    return subprocess.run([sys.executable, "-m", "ramvo", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=cwd)
+
+
+def refused(proc: subprocess.CompletedProcess[str], command: str, *names: str) -> str:
+    """Assert a clean refusal (exit 1, a short stderr ending in one error line naming ``names``)."""
+    err = proc.stderr
+    assert proc.returncode == 1, f"exit {proc.returncode}\nstdout: {proc.stdout[-800:]}\nstderr: {err[-2000:]}"
+    assert "Traceback" not in err, err
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert 1 <= len(lines) <= 3, err
+    last = lines[-1]
+    assert last.startswith(f"ramvo {command}: error: "), err
+    for name in names:
+        assert name in last, f"{name!r} not in {last!r}"
+    return last
+
+
+def nothing_under(folder: Path) -> None:
+    assert not folder.exists() or not [p for p in folder.rglob("*") if p.is_file()], sorted(folder.rglob("*"))
+
+
+def needs(command: str):
+    spec = importlib.util.find_spec(f"ramvo.cli.{command}")
+    return pytest.mark.skipif(spec is None, reason=f"`ramvo {command}` is not in this checkout yet")
+
+
+class _Exploit:
+    """Unpickling this runs ``open(marker, "w")``: a stand-in for code execution."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+# ---------------------------------------------------------------- fixtures
+
+
+def _link_copy(src: Path, dst: Path) -> Path:
+    """A copy of a dataset made of hard links (instant); replace files, never edit them."""
+    shutil.copytree(src, dst, copy_function=os.link)
+    return dst
+
+
+def _replace(path: Path, data: bytes) -> None:
+    path.unlink()
+    path.write_bytes(data)
+
+
+@pytest.fixture(scope="module")
+def bad(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Bad datasets, image folders, checkpoints and files, made once for the module."""
+    import cv2
+    import numpy as np
+    import torch
+
+    from ramvo.configs import get_config
+    from ramvo.train.checkpoint import FORMAT_VERSION, load_checkpoint
+    from ramvo.train.trainer import TrainOptions, train
+
+    root = tmp_path_factory.mktemp("bad-input")
+    b: dict[str, Path] = {"root": root, "data": tiny_data, "cache": cache_dir}
+    b["file"] = root / "regular-file"
+    b["file"].write_text("not a folder\n")
+    b["marker"] = root / "pwned"
+
+    # a real checkpoint: 1 epoch of the tiny config
+    res = train(get_config("ppo-256", tiny_overrides()),
+                TrainOptions(data=tiny_data, split="synthetic", out=root / "run", cache_dir=cache_dir,
+                             epochs=1, progress=False, device="cpu"))
+    b["ckpt"] = res.last_checkpoint
+    state = load_checkpoint(res.last_checkpoint)
+
+    b["ckpt_random"] = root / "random.pt"
+    b["ckpt_random"].write_bytes(np.random.default_rng(0).bytes(50_000))
+    newer = dict(state, format_version=FORMAT_VERSION + 1)
+    b["ckpt_newer"] = root / "newer.pt"
+    torch.save(newer, b["ckpt_newer"])
+    weights = dict(state["model"])
+    key = next(k for k, v in weights.items() if v.ndim == 2)
+    weights[key] = torch.zeros(weights[key].shape[0] + 1, weights[key].shape[1])  # one row too many
+    mismatched = dict(state, model=weights)
+    b["ckpt_shapes"] = root / "shapes.pt"
+    torch.save(mismatched, b["ckpt_shapes"])
+    b["ckpt_code"] = root / "code.pt"
+    torch.save(dict(state, payload=_Exploit(str(b["marker"]))), b["ckpt_code"])
+    assert not b["marker"].exists()
+
+    frames = sorted((tiny_data / "sequences" / "02" / "image_0").glob("*.png"))
+    png = frames[2].read_bytes()
+
+    def folder(name: str, n: int = 4) -> Path:
+        d = root / name
+        d.mkdir()
+        for f in frames[:n]:
+            os.link(f, d / f.name)
+        return d
+
+    b["imgs_truncated"] = folder("imgs-truncated")
+    _replace(b["imgs_truncated"] / frames[2].name, png[: len(png) // 3])
+    b["imgs_mixed"] = folder("imgs-mixed")
+    small = cv2.resize(cv2.imread(str(frames[2]), cv2.IMREAD_GRAYSCALE), (620, 188))
+    _replace(b["imgs_mixed"] / frames[2].name, cv2.imencode(".png", small)[1].tobytes())
+    b["imgs_one"] = folder("imgs-one", 1)
+
+    # KITTI-layout datasets: a truncated frame in a training sequence; a 1-frame training sequence
+    b["data_truncated"] = _link_copy(tiny_data, root / "data-truncated")
+    b["bad_frame"] = b["data_truncated"] / "sequences" / "00" / "image_0" / "000005.png"
+    _replace(b["bad_frame"], b["bad_frame"].read_bytes()[:4000])
+    one = b["data_one"] = _link_copy(tiny_data, root / "data-one")
+    for f in sorted((one / "sequences" / "01" / "image_0").glob("*.png"))[1:]:
+        f.unlink()
+    for text in (one / "sequences" / "01" / "times.txt", one / "poses" / "01.txt"):
+        _replace(text, text.read_bytes().splitlines(keepends=True)[0])
+
+    b["poses_garbage"] = root / "garbage-poses.txt"
+    b["poses_garbage"].write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 zero 0 1 0 0 0 0 1 0\n")
+    return b
+
+
+@pytest.fixture(autouse=True)
+def _no_code_ran(request: pytest.FixtureRequest):
+    yield
+    if "bad" in request.fixturenames:
+        marker = request.getfixturevalue("bad")["marker"]
+        assert not marker.exists(), "a pickled object in a checkpoint was executed"
+
+
+# ---------------------------------------------------------------- train
+
+
+def _train(b: dict[str, Path], out: Path, *extra: object, data: Path | None = None, cache: Path | None = None):
+    return ramvo("train", "--config", "ppo-256", "--data", data or b["data"], "--split", "synthetic",
+                 "--out", out, "--cache", cache or b["cache"], "--epochs", "1", "--no-progress", "--device", "cpu",
+                 *TINY, *extra)
+
+
+def test_train_unknown_config_lists_names(bad, tmp_path):
+    out = tmp_path / "run"
+    last = refused(ramvo("train", "--config", "ppo-257", "--data", bad["data"], "--out", out), "train", "'ppo-257'")
+    assert "valid names" in last and "ppo-256" in last and "demo" in last
+    assert not out.exists()
+
+
+def test_train_unknown_override_lists_keys(bad, tmp_path):
+    out = tmp_path / "run"
+    last = refused(_train(bad, out, "--set", "hiden=64"), "train", "'hiden'")
+    assert "valid keys" in last and "hidden" in last and "batch_size" in last
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("where", ["missing", "inside-file"])
+def test_train_missing_data(bad, tmp_path, where):
+    data = tmp_path / "nope" if where == "missing" else bad["file"] / "data"
+    out, cache = tmp_path / "run", tmp_path / "cache"
+    refused(_train(bad, out, data=data, cache=cache), "train", str(data))
+    assert not out.exists() and not cache.exists()
+
+
+def test_train_truncated_frame_named(bad, tmp_path):
+    out = tmp_path / "run"
+    refused(_train(bad, out, data=bad["data_truncated"], cache=tmp_path / "cache"), "train", str(bad["bad_frame"]))
+    assert not out.exists()
+
+
+def test_train_one_frame_sequence(bad, tmp_path):
+    out = tmp_path / "run"
+    last = refused(_train(bad, out, data=bad["data_one"], cache=tmp_path / "cache"), "train", "sequence 01")
+    assert "1 frame" in last
+    assert not out.exists()
+
+
+def test_train_out_under_a_file_fails_before_work(bad, tmp_path):
+    out, cache = bad["file"] / "run", tmp_path / "cache"
+    t0 = time.monotonic()
+    refused(_train(bad, out, cache=cache), "train", str(out))
+    assert time.monotonic() - t0 < FAST_S
+    assert not cache.exists(), "the cache was built before the output folder was checked"
+
+
+def test_train_init_from_code_is_refused_before_work(bad, tmp_path):
+    out, cache = tmp_path / "run", tmp_path / "cache"
+    last = refused(_train(bad, out, "--init-from", bad["ckpt_code"], cache=cache), "train", str(bad["ckpt_code"]))
+    assert "could run code" in last
+    assert not cache.exists() and not out.exists()
+
+
+# ---------------------------------------------------------------- predict
+
+
+def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = None):
+    return ramvo("predict", "--checkpoint", ckpt or b["ckpt"], "--images", images, "--out", out, "--no-progress")
+
+
+@pytest.mark.parametrize("kind, words", [
+    ("ckpt_random", "not a ramvo checkpoint"),
+    ("ckpt_newer", "newer than this ramvo"),
+    ("ckpt_shapes", "do not match"),
+    ("ckpt_code", "could run code"),
+    ("inside-file", "does not exist"),
+])
+def test_predict_bad_checkpoint(bad, tmp_path, kind, words):
+    ckpt = bad["file"] / "best.pt" if kind == "inside-file" else bad[kind]
+    out = tmp_path / "traj.txt"
+    last = refused(_predict(bad, out, bad["imgs_mixed"], ckpt), "predict", str(ckpt))
+    assert words in last
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("kind, file, words", [
+    ("imgs_truncated", "000002.png", "cannot decode"),
+    ("imgs_mixed", "000002.png", "620x188"),
+    ("imgs_one", None, "at least 2 are needed"),
+    ("missing", None, "does not exist"),
+    ("inside-file", None, "does not exist"),
+])
+def test_predict_bad_images(bad, tmp_path, kind, file, words):
+    images = {"missing": tmp_path / "nope", "inside-file": bad["file"] / "frames"}.get(kind) or bad[kind]
+    out = tmp_path / "traj.txt"
+    last = refused(_predict(bad, out, images), "predict", str(images / file) if file else str(images))
+    assert words in last
+    assert not out.exists()
+
+
+def test_predict_missing_video(bad, tmp_path):
+    out, video = tmp_path / "traj.txt", tmp_path / "drive.mp4"
+    proc = ramvo("predict", "--checkpoint", bad["ckpt_code"], "--video", video, "--out", out)
+    refused(proc, "predict", str(video))  # checked before the checkpoint is read (the marker tells)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("where", ["missing-folder", "under-file"])
+def test_predict_unwritable_out_fails_before_work(bad, tmp_path, where):
+    out = tmp_path / "nodir" / "traj.txt" if where == "missing-folder" else bad["file"] / "traj.txt"
+    t0 = time.monotonic()
+    # the checkpoint would create the marker if it were read: the output is checked first
+    last = refused(_predict(bad, out, bad["imgs_mixed"], bad["ckpt_code"]), "predict", str(out))
+    assert time.monotonic() - t0 < FAST_S
+    assert ("does not exist" if where == "missing-folder" else "not a folder") in last
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- synth
+
+
+@pytest.mark.parametrize("case", ["out-under-file", "one-frame", "poses-missing", "poses-garbage", "bad-name"])
+def test_synth_bad_input(bad, tmp_path, case):
+    out = tmp_path / "synth"
+    args: list[object] = ["--out", out, "--frames", "3", "--workers", "1"]
+    if case == "out-under-file":
+        out = bad["file"] / "synth"
+        args = ["--out", out, "--frames", "3"]
+        names = [str(out)]
+    elif case == "one-frame":
+        args = ["--out", out, "--frames", "1"]
+        names = ["frames", "got 1"]
+    elif case == "poses-missing":
+        args += ["--poses", tmp_path / "poses.txt"]
+        names = [str(tmp_path / "poses.txt"), "does not exist"]
+    elif case == "poses-garbage":
+        args += ["--poses", bad["poses_garbage"]]
+        names = [str(bad["poses_garbage"]), "line 2"]
+    else:
+        args += ["--sequences", "7"]
+        names = ["'7'", "two digits"]
+    t0 = time.monotonic()
+    refused(ramvo("synth", *args), "synth", *names)
+    assert time.monotonic() - t0 < FAST_S
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- prepare
+
+
+def test_prepare_missing_data(tmp_path):
+    cache = tmp_path / "cache"
+    refused(ramvo("prepare", "--data", tmp_path / "nope", "--cache", cache), "prepare", str(tmp_path / "nope"))
+    assert not cache.exists()
+
+
+@pytest.mark.parametrize("kind", ["truncated", "not-an-image"])
+def test_prepare_bad_frame_named(bad, tmp_path, kind):
+    from ramvo.data.cache import dataset_cache_dir
+
+    data, frame = bad["data_truncated"], bad["bad_frame"]
+    if kind == "not-an-image":
+        data = _link_copy(bad["data"], tmp_path / "data")
+        frame = data / "sequences" / "01" / "image_0" / "000007.png"
+        _replace(frame, b"GIF89a, or maybe a text file\n")
+    cache = tmp_path / "cache"
+    proc = ramvo("prepare", "--data", data, "--cache", cache, "--workers", "1", "--no-progress")
+    refused(proc, "prepare", str(frame), "cannot decode")
+    # a failed build leaves at most its (hidden, resumable) partial folder, never a cache that looks done
+    assert not (dataset_cache_dir(data, cache) / frame.parts[-3]).exists()
+
+
+def test_prepare_unknown_sequence_lists_available(bad, tmp_path):
+    last = refused(ramvo("prepare", "--data", bad["data"], "--sequences", "07", "--cache", tmp_path / "c"),
+                   "prepare", "07")
+    assert "available: 00, 01, 02" in last
+    assert not (tmp_path / "c").exists()
+
+
+def test_prepare_cache_under_a_file(bad):
+    cache = bad["file"] / "cache"
+    refused(ramvo("prepare", "--data", bad["data"], "--cache", cache, "--no-progress"), "prepare", str(cache))
+
+
+# ---------------------------------------------------------------- evaluate (light; see test_cli_evaluate.py)
+
+
+def test_evaluate_missing_gt(bad, tmp_path):
+    gt = tmp_path / "gt.txt"
+    refused(ramvo("evaluate", "--gt", gt, "--pred", bad["data"] / "poses" / "00.txt"), "evaluate", str(gt))
+
+
+def test_evaluate_plot_under_a_file(bad):
+    poses = bad["data"] / "poses" / "00.txt"
+    plots = bad["file"] / "plots"
+    refused(ramvo("evaluate", "--gt", poses, "--pred", poses, "--plot", plots), "evaluate", str(plots))
+
+
+# ---------------------------------------------------------------- experiment, plot, bench, export
+
+
+@needs("experiment")
+@pytest.mark.parametrize("case", ["preset", "key", "out-under-file", "missing-data"])
+def test_experiment_bad_input(bad, tmp_path, case):
+    out = tmp_path / "exp"
+    args: dict[str, object] = {"--preset": "table3", "--data": bad["data"], "--split": "synthetic", "--out": out,
+                               "--cache": tmp_path / "cache", "--epochs": "1"}
+    extra: list[object] = []
+    if case == "preset":
+        args["--preset"] = "table9"
+        names = ["'table9'", "table2", "table3"]
+    elif case == "key":
+        extra = ["--set", "hiden=3"]
+        names = ["'hiden'", "valid keys"]
+    elif case == "out-under-file":
+        out = args["--out"] = bad["file"] / "exp"
+        names = [str(out)]
+    else:
+        args["--data"] = tmp_path / "nope"
+        names = [str(tmp_path / "nope")]
+    t0 = time.monotonic()
+    refused(ramvo("experiment", *[x for kv in args.items() for x in kv], *extra, "--no-progress"), "experiment",
+            *names)
+    assert time.monotonic() - t0 < FAST_S
+    assert not out.exists() and not (tmp_path / "cache").exists()
+
+
+@needs("plot")
+def test_plot_out_checked_before_the_checkpoint(bad, tmp_path):
+    out = tmp_path / "nodir" / "glimpses.png"
+    refused(ramvo("plot", "glimpses", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out),
+            "plot", str(out))
+
+
+@needs("plot")
+def test_plot_trajectories_missing_gt(tmp_path):
+    gt, out = tmp_path / "gt.txt", tmp_path / "traj.png"
+    refused(ramvo("plot", "trajectories", "--gt", gt, "--pred", gt, "--out", out), "plot", str(gt))
+    assert not out.exists()
+
+
+@needs("bench")
+@pytest.mark.parametrize("case", ["config", "key"])
+def test_bench_bad_config(case):
+    if case == "config":
+        last = refused(ramvo("bench", "--config", "ppo-2048", "--no-timing"), "bench", "'ppo-2048'")
+        assert "ppo-256" in last
+    else:
+        last = refused(ramvo("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
+        assert "glimpses" in last
+
+
+@needs("export")
+def test_export_checkpoint_with_code_refused(bad, tmp_path):
+    out = tmp_path / "model.onnx"
+    proc = ramvo("export", "--checkpoint", bad["ckpt_code"], "--onnx", out)
+    assert "could run code" in refused(proc, "export", str(bad["ckpt_code"]))
+    assert not list(tmp_path.iterdir())
+
+
+@needs("export")
+@pytest.mark.parametrize("where", ["missing-folder", "under-file"])
+def test_export_unwritable_out_fails_before_work(bad, tmp_path, where):
+    out = tmp_path / "nodir" / "model.onnx" if where == "missing-folder" else bad["file"] / "model.onnx"
+    t0 = time.monotonic()
+    refused(ramvo("export", "--checkpoint", bad["ckpt_code"], "--onnx", out), "export", str(out))
+    assert time.monotonic() - t0 < FAST_S
+    assert not out.exists()
