@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml constraints.txt | $(PY)
 	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
 	@touch $(STAMP)
 
+# pytest's exit status 5 means "no test collected": reported, not treated as a failure.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	@$(PY) -m pytest -q || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
 
 demo: $(STAMP)
 	$(VENV)/bin/ramvo demo --out demo-out

@@ -14,7 +14,7 @@ from ramvo.configs import PRESETS, RamvoConfig, field_names, get_config, parse_o
 from ramvo.errors import ConfigError
 
 NAMES = ["center-1", "random-1", "glimpses-4", "glimpses-8", "glimpses-12", "random-8",
-         "ppo-256", "ppo-512", "ppo-1024", "demo"]
+         "ppo-256", "ppo-512", "ppo-1024", "deepvo", "deepvo-small", "demo"]
 
 
 def test_defaults_are_the_papers_hyper_parameters():
@@ -166,3 +166,11 @@ def test_cli_prints_one_config_with_overrides():
     assert "hidden" in text and "256" in text
     bad = _ramvo("nope")
     assert bad.returncode == 1 and "valid names" in bad.stderr
+
+
+def test_deepvo_presets_have_no_attention():
+    for name in ("deepvo", "deepvo-small"):
+        cfg = PRESETS[name]
+        assert (cfg.model, cfg.policy, cfg.rl) == ("deepvo", "center", "none")
+    with pytest.raises(ConfigError, match="no attention"):
+        get_config("glimpses-8", ["model=deepvo"])
