@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fileio import atomic_path
+from . import save_png
 
 SCALE_COLOURS = ("#ff2d2d", "#ffb000", "#2dd4ff")
 
@@ -58,11 +58,7 @@ def plot_glimpses(
     ax.set_axis_off()
     ax.set_title(title or f"{len(px)} glimpses ({patch}/{patch * 2}/{patch * 4} px)", fontsize=9)
     fig.tight_layout(pad=0.2)
-    target = Path(out)
-    with atomic_path(target) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return target
+    return save_png(fig, out)
 
 
 def plot_heatmap(
@@ -99,8 +95,4 @@ def plot_heatmap(
     ax.set_xlabel("x [px]")
     ax.set_ylabel("y [px]")
     fig.tight_layout()
-    target = Path(out)
-    with atomic_path(target) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return target
+    return save_png(fig, out)

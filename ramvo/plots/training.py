@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ..errors import PlotError
-from ..fileio import atomic_path
+from . import save_png
 
 log = logging.getLogger(__name__)
 
@@ -167,8 +167,4 @@ def plot_training(history: Sequence[dict[str, Any]], out: str | os.PathLike[str]
         notes.append("shaded: policy trained (RL on)")
     fig.suptitle((title + "\n" if title else "") + "; ".join(notes), fontsize=10)
     fig.tight_layout()
-    target = Path(out)
-    with atomic_path(target) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return target
+    return save_png(fig, out)

@@ -8,7 +8,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..fileio import atomic_path
+from . import save_png
 
 STYLES = ("-", "--", "-.", ":")
 
@@ -41,8 +41,4 @@ def plot_trajectories(
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    target = Path(out)
-    with atomic_path(target) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return target
+    return save_png(fig, out)
