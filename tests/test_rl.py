@@ -43,7 +43,7 @@ def test_reinforce_advantage_uses_detached_baseline():
     reward = torch.tensor([0.5])
     out = reinforce_losses(logp, base, reward)
     # -(sum_t logp_t * (R - b_t)) = -(-1*0.3 + -2*0.1) = 0.5
-    assert float(out.reinforce) == pytest.approx(0.5)
+    assert float(out.reinforce.detach()) == pytest.approx(0.5)
     out.reinforce.backward(retain_graph=True)
     assert base.grad is None  # the advantage does not train the baseline
     assert torch.allclose(logp.grad, -torch.tensor([[0.3, 0.1]]))
