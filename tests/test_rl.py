@@ -77,6 +77,7 @@ def test_ppo_refine_raises_probability_of_good_actions():
     mem.add(torch.zeros(2, 1, 1), actions[:, None], old[:, None], torch.zeros(2, 1), torch.tensor([1.0, 0.0]))
     opt = torch.optim.Adam([mean], lr=0.01)
     ppo_refine(mem, dist, critic, opt, updates=20, clip=0.2)
-    assert float(mean[0]) > 0.05 and float(mean[1]) > 0.05  # moved toward the rewarded action
-    assert math.isfinite(float(mean.sum()))
+    moved = mean.detach()
+    assert float(moved[0]) > 0.05 and float(moved[1]) > 0.05  # moved toward the rewarded action
+    assert math.isfinite(float(moved.sum()))
     assert torch.allclose(normalise_advantages(torch.tensor([1.0, 3.0])), torch.tensor([-0.7071, 0.7071]), atol=1e-4)
