@@ -241,73 +241,17 @@ def counts(name: str, cfg: Any) -> dict[str, Any]:
 
 
 class TrainStep:
-    """One full hybrid training step, as :meth:`ramvo.train.trainer.Trainer.train_step` does it.
-
-    Stochastic forward; per-sample loss ``MSE(xyz) + k MSE(rpy)`` and reward
-    ``1 / (1 + L)``; REINFORCE and baseline losses when the config uses
-    REINFORCE; one backward; gradient clipping of both parameter groups; the
-    supervised Adam step, the policy Adam step (REINFORCE), or the batch put
-    in the PPO memory and ``ppo_updates`` PPO refinement steps (PPO). The
-    policy is assumed switched on (after ``rl_start_epoch``); the trainer's
-    zero-weighted DDP term is left out.
-    """
+    """One full hybrid training step, timed: :class:`ramvo.train.step.HybridStep`, the
+    code :meth:`ramvo.train.trainer.Trainer.train_step` runs, with the policy switched on
+    (as after ``rl_start_epoch``)."""
 
     def __init__(self, model: Any, cfg: Any) -> None:
-        import torch
+        from .train.step import HybridStep
 
-        from .train.ppo import PPOMemory
-
-        self.model = model.train()
-        self.cfg = cfg
-        self.sup_params = list(model.supervised_parameters())
-        self.pol_params = list(model.policy_parameters())
-        self.opt_sup = torch.optim.Adam(self.sup_params, lr=cfg.lr)
-        groups = []
-        locator = [p for n, p in model.named_parameters() if n.startswith("locator.")]
-        baseliner = [p for n, p in model.named_parameters() if n.startswith("baseliner.")]
-        if locator:
-            groups.append({"params": locator, "lr": cfg.rl_lr})
-        if baseliner:
-            groups.append({"params": baseliner, "lr": cfg.lr})
-        self.opt_rl = torch.optim.Adam(groups) if groups else None
-        self.memory = PPOMemory(capacity=max(1, cfg.ppo_memory))
+        self.update = HybridStep(model.train(), cfg)
 
     def __call__(self, pair: Any, target: Any) -> float:
-        import torch
-
-        from .train.ppo import ppo_refine
-        from .train.reinforce import reinforce_losses, reward_from_loss
-        from .train.trainer import supervised_loss
-
-        cfg, model = self.cfg, self.model
-        out = model(pair)
-        per_sample, _, _ = supervised_loss(out.pose, target, cfg.rot_weight)
-        loss = per_sample.mean()
-        reward = reward_from_loss(per_sample)
-        rl_on = (cfg.rl != "none" and cfg.policy == "learned" and out.log_probs.numel() > 0
-                 and self.opt_rl is not None)
-        total = loss
-        if rl_on and cfg.rl == "reinforce":
-            rl = reinforce_losses(out.log_probs, out.baselines, reward)
-            total = total + rl.reinforce + rl.baseline
-        self.opt_sup.zero_grad(set_to_none=True)
-        if self.opt_rl is not None:
-            self.opt_rl.zero_grad(set_to_none=True)
-        total.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.sup_params, cfg.grad_clip)
-            if self.pol_params:
-                torch.nn.utils.clip_grad_norm_(self.pol_params, cfg.grad_clip)
-        self.opt_sup.step()
-        if rl_on and cfg.rl == "reinforce":
-            self.opt_rl.step()
-        if rl_on and cfg.rl == "ppo":
-            self.memory.add(out.states, out.actions, out.log_probs.detach(),
-                            out.baselines.detach(), reward)
-            ppo_refine(self.memory, model.locator.distribution, model.baseliner, self.opt_rl,
-                       cfg.ppo_updates, clip=cfg.ppo_clip, entropy_coef=cfg.entropy_coef,
-                       max_grad_norm=cfg.grad_clip, parameters=self.pol_params)
-        return float(loss.detach())
+        return self.update(pair, target, rl_on=True)["loss"]
 
 
 # ---------------------------------------------------------------------- frames

@@ -8,14 +8,13 @@ constant-motion baseline (the mean training step straight ahead).
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .fileio import atomic_open, check_output_dir
+from .fileio import check_output_dir, read_json, write_json
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +64,7 @@ def run_demo(
         log.info("      reusing the synthetic data already in %s", data)
     else:
         synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
-        with atomic_open(data / "demo-synth.json") as fh:
-            json.dump(marker, fh)
+        write_json(data / "demo-synth.json", marker)
 
     cfg = get_config("demo", list(overrides))
     run = out / f"run-{cfg.config_hash()}-{epochs or cfg.epochs}ep"
@@ -108,18 +106,14 @@ def run_demo(
     beats = _beats(r_model, r_const)
     summary = {"ramvo": r_model, "constant_motion": r_const, "beats_constant_motion": beats,
                "config": cfg.to_dict(), "frames": frames, "seconds": time.monotonic() - t0}
-    with atomic_open(out / "results.json") as fh:
-        json.dump(summary, fh, indent=2, default=float)
+    write_json(out / "results.json", summary)
     return DemoResult(out, r_model, r_const, beats, time.monotonic() - t0)
 
 
 def _synthesized(data: Path, marker: dict[str, Any]) -> bool:
     """True when ``data`` already holds the demo's sequences made with the same seed and length
     (synthesis is deterministic, so rendering again would write the same files)."""
-    try:
-        if json.loads((data / "demo-synth.json").read_text()) != marker:
-            return False
-    except (OSError, ValueError):
+    if read_json(data / "demo-synth.json") != marker:
         return False
     frames = marker["frames"]
     for name in marker["sequences"]:

@@ -37,7 +37,7 @@ import numpy as np
 
 from .configs import RamvoConfig, get_config, parse_override
 from .errors import CheckpointError, ExperimentError
-from .fileio import atomic_open, check_output_dir
+from .fileio import atomic_open, check_output_dir, read_json, write_json
 
 log = logging.getLogger(__name__)
 
@@ -208,21 +208,6 @@ def _stamp(path: Path) -> list[int] | None:
     return [int(st.st_size), int(st.st_mtime_ns)]
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
-def _write_json(path: Path, data: Any) -> None:
-    with atomic_open(path, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, allow_nan=False)
-        fh.write("\n")
-
-
 def _clean(value: Any) -> Any:
     """Floats that JSON can hold (NaN and infinities become None)."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -254,7 +239,7 @@ class _Evaluator:
         self.gt = ground_truth
         self.path = folder / "evaluation.json"
         (folder / "pred").mkdir(parents=True, exist_ok=True)
-        cached = _read_json(self.path) or {}
+        cached = read_json(self.path) or {}
         self.data: dict[str, Any] = dict(cached) if cached.get("key") == self.key else {"key": self.key}
         self.data.setdefault("sequences", {})
 
@@ -277,7 +262,7 @@ class _Evaluator:
 
     def save(self, **extra: Any) -> None:
         self.data.update(extra)
-        _write_json(self.path, self.data)
+        write_json(self.path, self.data)
 
 
 # ---------------------------------------------------------------- the experiment
@@ -342,7 +327,7 @@ def _ensure_trained(run: _Run, opts: ExperimentOptions, split_name: str) -> str:
     from .train.trainer import TrainOptions, train
 
     last = run.folder / "checkpoints" / "last.pt"
-    cache = _read_json(run.folder / "evaluation.json") or {}
+    cache = read_json(run.folder / "evaluation.json") or {}
     if cache.get("last") == _stamp(last) and cache.get("epochs_done") == run.config.epochs and last.exists():
         return "reused"
     done = _epochs_done(last)
@@ -509,7 +494,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
     _write_csv(files["csv"], rows)
     seconds = time.monotonic() - t0
-    _write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,
+    write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,
                                 "runs": run_log, "seconds": seconds})
     with atomic_open(files["md"], "w", encoding="utf-8") as fh:
         fh.write(markdown)

@@ -8,6 +8,7 @@ either the old file or the new one, never a half-written one.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -110,3 +111,20 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs: object)
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+
+
+def read_json(path: str | os.PathLike[str]) -> dict | None:
+    """The JSON object stored at ``path``, or None if it is missing, unreadable or not an object."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def write_json(path: str | os.PathLike[str], data: object, indent: int = 2) -> None:
+    """Write ``data`` as JSON atomically (NaN and infinities refused)."""
+    with atomic_open(path, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=indent, allow_nan=False)
+        fh.write("\n")

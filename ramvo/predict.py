@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from .configs import RamvoConfig
-from .data.preprocess import ImageStats, PreprocessSettings, load_gray, normalize, preprocess
+from .data.preprocess import ImageStats, PreprocessSettings, normalize, preprocess, to_gray
 from .data.targets import TargetStats
 from .errors import CheckpointError, PredictError
 from .geometry import vector_to_pose
@@ -69,24 +69,6 @@ class Prediction:
     poses: np.ndarray
     relative: np.ndarray
     locations: np.ndarray | None
-
-
-def to_gray(frame: np.ndarray | str | os.PathLike[str], where: str = "") -> np.ndarray:
-    """Decode a path or convert an array (gray, BGR, BGRA) to ``uint8 [H, W]``."""
-    import cv2
-
-    if isinstance(frame, (str, os.PathLike)):
-        return load_gray(frame)
-    arr = np.asarray(frame)
-    if arr.ndim == 3 and arr.shape[2] in (3, 4):
-        arr = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    if arr.ndim != 2:
-        raise PredictError(f"frame {where or ''} has shape {list(arr.shape)}; expected [H, W] or [H, W, 3]".replace("  ", " "))
-    if arr.dtype != np.uint8:
-        if np.issubdtype(arr.dtype, np.floating) and arr.max(initial=0) <= 1.0:
-            arr = arr * 255.0
-        arr = np.clip(arr, 0, 255).astype(np.uint8)
-    return arr
 
 
 @torch.no_grad()

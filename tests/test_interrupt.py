@@ -158,10 +158,11 @@ def test_ctrl_c_inside_an_update(tiny_data, cache_dir, reference, tmp_path, monk
     Either way the checkpoint is a batch boundary, so the resumed run is exact.
     """
     from ramvo.configs import get_config
+    from ramvo.train import step as S
     from ramvo.train import trainer as T
 
     calls = {"n": 0}
-    real = T.ppo_refine
+    real = S.ppo_refine
 
     def refine(*args, **kwargs):  # the PPO refinement of the 3rd update (epoch 2, batch 1)
         calls["n"] += 1
@@ -177,7 +178,7 @@ def test_ctrl_c_inside_an_update(tiny_data, cache_dir, reference, tmp_path, monk
                               epochs=EPOCHS, max_batches_per_epoch=BATCHES, deterministic=True,
                               checkpoint_seconds=0, progress=False, device="cpu", **kw)
 
-    monkeypatch.setattr(T, "ppo_refine", refine)
+    monkeypatch.setattr(S, "ppo_refine", refine)
     with pytest.raises(KeyboardInterrupt):
         T.train(cfg, opts())
     monkeypatch.undo()

@@ -243,17 +243,9 @@ def rotation_from_tracks(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
 
 
 def _gray(frame: Frame) -> np.ndarray:
-    if isinstance(frame, np.ndarray):
-        if frame.dtype != np.uint8:
-            raise DataError(f"classical VO needs uint8 frames, got {frame.dtype}")
-        if frame.ndim == 3 and frame.shape[2] == 3:
-            return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        if frame.ndim != 2:
-            raise DataError(f"classical VO needs frames [H, W] or [H, W, 3], got {list(frame.shape)}")
-        return frame
-    from ..data.preprocess import load_gray
+    from ..data.preprocess import to_gray
 
-    return load_gray(frame)
+    return to_gray(frame)
 
 
 class ClassicalVO:

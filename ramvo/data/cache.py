@@ -46,7 +46,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from ..errors import CacheError, DataError, RamvoError
-from ..fileio import atomic_open, check_output_dir
+from ..fileio import check_output_dir, read_json, write_json
 from .kitti import KittiSequence, read_sequence
 from .preprocess import PreprocessSettings, load_gray, preprocess
 
@@ -177,19 +177,9 @@ def _chunk_key(stats: list[list[Any]]) -> str:
     return hashlib.sha256(json.dumps(stats).encode("utf-8")).hexdigest()[:20]
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     try:
-        with atomic_open(path, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1)
+        write_json(path, data, indent=1)
     except RamvoError as exc:
         raise CacheError(str(exc)) from None
 
@@ -201,7 +191,7 @@ def _open_valid(
     seq: KittiSequence, folder: Path, settings: PreprocessSettings, frame_stats: list[list[Any]], status: str
 ) -> CachedSequence | str:
     """The cache in ``folder`` if it serves these sources and settings, else why not."""
-    manifest = _read_json(folder / _MANIFEST)
+    manifest = read_json(folder / _MANIFEST)
     if manifest is None:
         return "no cache" if not folder.exists() else "manifest missing or unreadable"
     if manifest.get("format_version") != FORMAT_VERSION:
@@ -305,7 +295,7 @@ def _prepare_partial(
     """Open or start the partial build; return ``(progress, indices of chunks to do)``."""
     plan = {"format_version": FORMAT_VERSION, "settings": settings.to_dict(), "frame_count": n,
             "chunk_size": CHUNK_SIZE}
-    progress = _read_json(partial / _PROGRESS)
+    progress = read_json(partial / _PROGRESS)
     frames_ok = False
     if progress is not None and progress.get("plan") == plan:
         try:

@@ -34,7 +34,7 @@ from ..errors import DataError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["INTERPOLATIONS", "PreprocessSettings", "ImageStats", "load_gray", "preprocess", "normalize"]
+__all__ = ["INTERPOLATIONS", "PreprocessSettings", "ImageStats", "load_gray", "to_gray", "preprocess", "normalize"]
 
 #: Names accepted by :attr:`PreprocessSettings.interpolation`.
 INTERPOLATIONS: dict[str, int] = {
@@ -156,6 +156,24 @@ def load_gray(path: str | os.PathLike[str]) -> np.ndarray:
 
 
 _CLAHE: dict[tuple[float, int], Any] = {}
+
+
+def to_gray(frame: np.ndarray | str | os.PathLike[str], where: str = "") -> np.ndarray:
+    """A frame as ``uint8 [H, W]``: a path is decoded (:func:`load_gray`); an array that is
+    gray, BGR or BGRA is converted, float images in [0, 1] scaled to [0, 255]."""
+    if isinstance(frame, (str, os.PathLike)):
+        return load_gray(frame)
+    arr = np.asarray(frame)
+    if arr.ndim == 3 and arr.shape[2] in (3, 4):
+        arr = cv2.cvtColor(arr, cv2.COLOR_BGR2GRAY if arr.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    if arr.ndim != 2:
+        label = f"frame {where} " if where else "a frame "
+        raise DataError(f"{label}has shape {list(arr.shape)}; expected [H, W] or [H, W, 3]")
+    if arr.dtype != np.uint8:
+        if np.issubdtype(arr.dtype, np.floating) and arr.max(initial=0) <= 1.0:
+            arr = arr * 255.0
+        arr = np.clip(arr, 0, 255).astype(np.uint8)
+    return arr
 
 
 def _clahe(clip: float, tiles: int) -> Any:

@@ -46,8 +46,7 @@ from ..errors import TrainError
 from ..fileio import atomic_open, check_output_dir
 from . import distributed as D
 from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
-from .ppo import PPOMemory, ppo_refine
-from .reinforce import reinforce_losses, reward_from_loss
+from .step import HybridStep, _Forward, supervised_loss  # noqa: F401 (supervised_loss re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -88,29 +87,6 @@ def resolve_device(name: str) -> torch.device:
     if name not in ("cpu", "cuda"):
         raise TrainError(f"unknown device {name!r}; use auto, cpu or cuda")
     return torch.device(name)
-
-
-def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Tensor, Tensor, Tensor]:
-    """Per-sample ``L = MSE(xyz) + k MSE(rpy)``. ``[B,6], [B,6] -> ([B], [B], [B])``.
-
-    Returns (L, translation part, rotation part).
-    """
-    err = (pred - target) ** 2
-    rot = err[:, :3].mean(dim=1)
-    trans = err[:, 3:].mean(dim=1)
-    return trans + rot_weight * rot, trans, rot
-
-
-class _Forward(torch.nn.Module):
-    """Wraps the model so DDP sees a plain tuple of tensors."""
-
-    def __init__(self, model: torch.nn.Module) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
-        out = self.model(pair)
-        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds
 
 
 def epoch_order(n: int, seed: int, epoch: int) -> Tensor:
@@ -226,25 +202,21 @@ class Trainer:
                     f"--init-from {self.opt.init_from}: weights do not fit config {self.cfg.name} "
                     f"({str(exc).splitlines()[0]})"
                 ) from None
-        sup_params = list(self.model.supervised_parameters())
-        pol_params = list(self.model.policy_parameters())
-        self.sup_params, self.pol_params = sup_params, pol_params
-        self.opt_sup = torch.optim.Adam(sup_params, lr=self.cfg.lr)
-        locator = [p for n, p in self.model.named_parameters() if n.startswith("locator.")]
-        baseliner = [p for n, p in self.model.named_parameters() if n.startswith("baseliner.")]
-        groups = []
-        if locator:
-            groups.append({"params": locator, "lr": self.cfg.rl_lr})
-        if baseliner:
-            groups.append({"params": baseliner, "lr": self.cfg.lr})
-        self.opt_rl = torch.optim.Adam(groups) if groups else None
-        self.memory = PPOMemory(capacity=max(1, self.cfg.ppo_memory))
-        self.forward = _Forward(self.model)
+        forward: Any = _Forward(self.model)
         if self.dist.enabled:
             from torch.nn.parallel import DistributedDataParallel as DDP
 
             ids = [self.dist.local_rank] if self.device.type == "cuda" else None
-            self.forward = DDP(self.forward, device_ids=ids, find_unused_parameters=True)
+            forward = DDP(forward, device_ids=ids, find_unused_parameters=True)
+        self.update = HybridStep(
+            self.model,
+            self.cfg,
+            forward=forward,
+            grad_hook=lambda: D.all_reduce_grads(self.update.pol_params, self.dist),
+            fail=self._non_finite,
+            guard=self._non_finite_guard,
+        )
+        self.opt_sup, self.opt_rl, self.memory = self.update.opt_sup, self.update.opt_rl, self.update.memory
 
     def _restore(self) -> None:
         state = load_checkpoint(self.ckpt_dir / "last.pt", map_location=str(self.device))
@@ -328,68 +300,11 @@ class Trainer:
         )
 
     def train_step(self, pair: Tensor, target: Tensor) -> dict[str, float]:
-        cfg = self.cfg
+        """One hybrid update (:class:`ramvo.train.step.HybridStep`) on a batch."""
         pair = pair.to(self.device, non_blocking=True)
         target = target.to(self.device, non_blocking=True)
-        with self._non_finite_guard():
-            pose, log_probs, baselines, states, actions, stds = self.forward(pair)
-        per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
-        loss_sup = per_sample.mean()
-        reward = reward_from_loss(per_sample)
-        rl_on = self.rl_active() and log_probs.numel() > 0 and self.opt_rl is not None
-        total = loss_sup
-        logs: dict[str, float] = {}
-        if rl_on and cfg.rl == "reinforce":
-            rl = reinforce_losses(log_probs, baselines, reward)
-            total = total + rl.reinforce + rl.baseline
-            logs.update(loss_reinforce=float(rl.reinforce.detach()), loss_baseline=float(rl.baseline.detach()))
-        elif log_probs.numel() > 0:
-            # keep the locator/baseliner in the graph (DDP) without changing them
-            total = total + 0.0 * (log_probs.sum() + baselines.sum())
-        if not torch.isfinite(loss_sup):
-            raise self._non_finite(f"loss ({float(loss_sup.detach())})")
-        if not torch.isfinite(total):
-            raise self._non_finite(f"policy loss ({float(total.detach())})")
-        self.opt_sup.zero_grad(set_to_none=True)
-        if self.opt_rl is not None:
-            self.opt_rl.zero_grad(set_to_none=True)
-        total.backward()
-        if cfg.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.sup_params, cfg.grad_clip)
-            if self.pol_params:
-                torch.nn.utils.clip_grad_norm_(self.pol_params, cfg.grad_clip)
-        self.opt_sup.step()
-        if rl_on and cfg.rl == "reinforce":
-            self.opt_rl.step()
-        if rl_on and cfg.rl == "ppo":
-            core = self.model
-            self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward)
-            with self._non_finite_guard():
-                ppo_logs = ppo_refine(
-                    self.memory,
-                    core.locator.distribution,
-                    lambda s: core.baseliner(s),
-                    self.opt_rl,
-                    cfg.ppo_updates,
-                    clip=cfg.ppo_clip,
-                    entropy_coef=cfg.entropy_coef,
-                    grad_hook=lambda: D.all_reduce_grads(self.pol_params, self.dist),
-                    max_grad_norm=cfg.grad_clip,
-                    parameters=self.pol_params,
-                )
-            bad = sorted(k for k, v in ppo_logs.items() if isinstance(v, float) and not math.isfinite(v))
-            if bad:
-                raise self._non_finite(f"PPO {', '.join(bad)}")
-            logs.update(ppo_logs)
+        logs = self.update(pair, target, self.rl_active())
         self.step += 1
-        logs.update(
-            loss=float(loss_sup.detach()),
-            loss_trans=float(l_trans.mean().detach()),
-            loss_rot=float(l_rot.mean().detach()),
-            reward=float(reward.mean()),
-        )
-        if stds.numel() > 0:
-            logs["policy_std"] = float(stds.mean().detach())
         return logs
 
     def _non_finite(self, what: str) -> TrainError:

@@ -1,0 +1,159 @@
+"""One hybrid RAM-VO update: the supervised step and the locator's RL step.
+
+Shared by the trainer and by ``ramvo bench`` (which times exactly this), so
+both run the same code:
+
+1. forward with a stochastic policy; per-sample ``L = MSE(xyz) + k MSE(rpy)``
+   and reward ``R = 1 / (1 + L)`` (detached);
+2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
+   REINFORCE and baseline losses (the detached states and locations keep the
+   graphs apart); gradient clipping of both parameter groups;
+3. the supervised Adam step, then the policy Adam step (REINFORCE) or the
+   batch stored in the PPO memory and ``ppo_updates`` refinement steps (PPO).
+
+Two optimizers: ``opt_sup`` (glimpse network, core, regressor; ``lr``) and
+``opt_rl`` (locator at ``rl_lr``, baseliner/critic at ``lr``).
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import nullcontext
+from typing import Any, Callable, ContextManager
+
+import torch
+from torch import Tensor
+
+from ..configs import RamvoConfig
+from .ppo import PPOMemory, ppo_refine
+from .reinforce import reinforce_losses, reward_from_loss
+
+
+def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Tensor, Tensor, Tensor]:
+    """Per-sample ``L = MSE(xyz) + k MSE(rpy)``. ``[B,6], [B,6] -> ([B], [B], [B])``.
+
+    Returns (L, translation part, rotation part).
+    """
+    err = (pred - target) ** 2
+    rot = err[:, :3].mean(dim=1)
+    trans = err[:, 3:].mean(dim=1)
+    return trans + rot_weight * rot, trans, rot
+
+
+class _Forward(torch.nn.Module):
+    """Wraps the model so that DDP sees a plain tuple of tensors."""
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
+        out = self.model(pair)
+        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds
+
+
+def _default_fail(what: str) -> Exception:
+    return FloatingPointError(f"non-finite {what}")
+
+
+class HybridStep:
+    """The optimizers, the PPO memory and one update of a model (see the module docstring).
+
+    ``forward`` defaults to the model itself (wrapped to return a tuple); the
+    trainer passes its DDP-wrapped forward. ``grad_hook`` runs after each PPO
+    backward (gradient all-reduce in distributed runs). ``fail(what)`` builds the
+    exception raised on a non-finite loss; ``guard()`` wraps the calls whose
+    distributions reject NaN parameters.
+    """
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        cfg: RamvoConfig,
+        forward: Callable[[Tensor], tuple[Tensor, ...]] | None = None,
+        grad_hook: Callable[[], None] | None = None,
+        fail: Callable[[str], Exception] = _default_fail,
+        guard: Callable[[], ContextManager[Any]] = nullcontext,
+    ) -> None:
+        self.model, self.cfg = model, cfg
+        self.forward = forward if forward is not None else _Forward(model)
+        self.grad_hook, self.fail, self.guard = grad_hook, fail, guard
+        self.sup_params = list(model.supervised_parameters())
+        self.pol_params = list(model.policy_parameters())
+        self.opt_sup = torch.optim.Adam(self.sup_params, lr=cfg.lr)
+        groups = []
+        locator = [p for n, p in model.named_parameters() if n.startswith("locator.")]
+        baseliner = [p for n, p in model.named_parameters() if n.startswith("baseliner.")]
+        if locator:
+            groups.append({"params": locator, "lr": cfg.rl_lr})
+        if baseliner:
+            groups.append({"params": baseliner, "lr": cfg.lr})
+        self.opt_rl = torch.optim.Adam(groups) if groups else None
+        self.memory = PPOMemory(capacity=max(1, cfg.ppo_memory))
+
+    def __call__(self, pair: Tensor, target: Tensor, rl_on: bool) -> dict[str, float]:
+        """One update on ``pair [B,2,H,W]``, ``target [B,6]``; ``rl_on``: train the policy too.
+
+        Returns the logged terms (loss, loss_trans, loss_rot, reward, policy_std,
+        and the RL losses when they ran).
+        """
+        cfg = self.cfg
+        with self.guard():
+            pose, log_probs, baselines, states, actions, stds = self.forward(pair)
+        per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
+        loss_sup = per_sample.mean()
+        reward = reward_from_loss(per_sample)
+        rl_on = rl_on and log_probs.numel() > 0 and self.opt_rl is not None
+        total = loss_sup
+        logs: dict[str, float] = {}
+        if rl_on and cfg.rl == "reinforce":
+            rl = reinforce_losses(log_probs, baselines, reward)
+            total = total + rl.reinforce + rl.baseline
+            logs.update(loss_reinforce=float(rl.reinforce.detach()), loss_baseline=float(rl.baseline.detach()))
+        elif log_probs.numel() > 0:
+            # keep the locator/baseliner in the graph (DDP) without changing them
+            total = total + 0.0 * (log_probs.sum() + baselines.sum())
+        if not torch.isfinite(loss_sup):
+            raise self.fail(f"loss ({float(loss_sup.detach())})")
+        if not torch.isfinite(total):
+            raise self.fail(f"policy loss ({float(total.detach())})")
+        self.opt_sup.zero_grad(set_to_none=True)
+        if self.opt_rl is not None:
+            self.opt_rl.zero_grad(set_to_none=True)
+        total.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.sup_params, cfg.grad_clip)
+            if self.pol_params:
+                torch.nn.utils.clip_grad_norm_(self.pol_params, cfg.grad_clip)
+        self.opt_sup.step()
+        if rl_on and cfg.rl == "reinforce":
+            self.opt_rl.step()
+        if rl_on and cfg.rl == "ppo":
+            model = self.model
+            self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward)
+            with self.guard():
+                ppo_logs = ppo_refine(
+                    self.memory,
+                    model.locator.distribution,
+                    model.baseliner,
+                    self.opt_rl,
+                    cfg.ppo_updates,
+                    clip=cfg.ppo_clip,
+                    entropy_coef=cfg.entropy_coef,
+                    grad_hook=self.grad_hook,
+                    max_grad_norm=cfg.grad_clip,
+                    parameters=self.pol_params,
+                )
+            bad = sorted(k for k, v in ppo_logs.items() if isinstance(v, float) and not math.isfinite(v))
+            if bad:
+                raise self.fail(f"PPO {', '.join(bad)}")
+            logs.update(ppo_logs)
+        logs.update(
+            loss=float(loss_sup.detach()),
+            loss_trans=float(l_trans.mean().detach()),
+            loss_rot=float(l_rot.mean().detach()),
+            reward=float(reward.mean()),
+        )
+        if stds.numel() > 0:
+            logs["policy_std"] = float(stds.mean().detach())
+        return logs
