@@ -30,6 +30,7 @@ POLICIES = ("learned", "random", "center")
 FIRST_LOCATIONS = ("random", "center")
 RL_ALGORITHMS = ("none", "reinforce", "ppo")
 INITS = ("he", "default")
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,10 @@ class RamvoConfig:
     """Seed of every random generator of a run."""
     num_workers: int = 2
     """Data-loader worker processes."""
+    precision: str = "fp32"
+    """Training arithmetic: "fp32", or "bf16" (the forward under bfloat16 autocast: convolutions and
+    matmuls in bfloat16, about 1.7x faster on CPUs with AMX; losses, gradients, optimizer and weights
+    stay float32). Prediction always runs in float32."""
 
     def __post_init__(self) -> None:
         hints = _field_types()
@@ -138,6 +143,7 @@ class RamvoConfig:
         choice("first_location", FIRST_LOCATIONS)
         choice("rl", RL_ALGORITHMS)
         choice("init", INITS)
+        choice("precision", PRECISIONS)
         if not self.name:
             fail("name must not be empty")
         positive = ("hidden", "glimpses", "patch", "height", "width", "epochs", "batch_size",

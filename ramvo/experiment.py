@@ -3,14 +3,14 @@
 An experiment preset (:data:`EXPERIMENTS`) names the configurations of one table
 of the paper and the baselines that need no training. :func:`run_experiment`
 trains each configuration once per seed, predicts the train and test sequences
-of the split with the best checkpoint, evaluates them against the ground truth,
+of the split with the final checkpoint, evaluates them against the ground truth,
 and writes the table::
 
     DIR/runs/<config>-<config_hash>/   one training per config x seed (seed and epochs
                                        are config fields, so every run has its own hash)
         checkpoints/ history.jsonl tb/ the trainer's run folder
-        pred/XX.txt                    trajectory of sequence XX from the best checkpoint
-        evaluation.json                metrics per sequence, reused while best.pt is unchanged
+        pred/XX.txt                    trajectory of sequence XX from the final checkpoint
+        evaluation.json                metrics per sequence, reused while last.pt is unchanged
     DIR/baselines/<name>/pred/XX.txt, evaluation.json
     DIR/results.csv                    one row per configuration x seed x sequence set
     DIR/results.json                   the rows, the summary, the per-sequence metrics
@@ -18,7 +18,7 @@ and writes the table::
 
 Every step can be interrupted and continued: a finished training (its last
 checkpoint has all the epochs) is not repeated, an unfinished one is resumed,
-and a sequence already evaluated with the current best checkpoint is not
+and a sequence already evaluated with the current final checkpoint is not
 predicted again.
 """
 
@@ -347,13 +347,18 @@ def _ensure_trained(run: _Run, opts: ExperimentOptions, split_name: str) -> str:
 
 def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
                   gt: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
-    """Metrics of every sequence of ``names`` predicted with the run's best checkpoint."""
-    best = run.folder / "checkpoints" / "best.pt"
+    """Metrics of every sequence of ``names`` predicted with the run's final checkpoint.
+
+    The final weights, not the best validated ones: the paper trains a fixed
+    number of epochs without early stopping, and the validation sequence of the
+    shared subset and of a synthetic folder is also its test sequence, so a
+    choice by validation would be a choice on the test set.
+    """
     last = run.folder / "checkpoints" / "last.pt"
-    if not best.exists():
-        raise ExperimentError(f"run {run.folder} finished without a best checkpoint ({best}); "
+    if not last.exists():
+        raise ExperimentError(f"run {run.folder} finished without a final checkpoint ({last}); "
                               "delete the folder to train it again")
-    ev = _Evaluator(run.folder, {"config_hash": run.config.config_hash(), "checkpoint": _stamp(best)}, gt)
+    ev = _Evaluator(run.folder, {"config_hash": run.config.config_hash(), "checkpoint": _stamp(last)}, gt)
     odometry: list[Any] = []
 
     def predict(name: str) -> np.ndarray:
@@ -364,7 +369,7 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
         from .train.trainer import resolve_device
 
         if not odometry:
-            odometry.append(Odometry.from_checkpoint(best, device=str(resolve_device(opts.device))))
+            odometry.append(Odometry.from_checkpoint(last, device=str(resolve_device(opts.device))))
         vo = odometry[0]
         seq = build_cache(opts.data, name, cache_dir=opts.cache_dir, settings=vo.settings, progress=False)
         dataset = PairDataset([seq], vo.image_stats, vo.target_stats)

@@ -55,6 +55,26 @@ def test_items_shapes_and_normalisation(seqs: list[CachedSequence]) -> None:
     np.testing.assert_allclose(target.numpy(), (raw - target_stats.mean) / target_stats.std, rtol=1e-5, atol=1e-5)
 
 
+def test_batch_equals_collated_items_flips_included(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, flip=True)
+    indices = [6, 0, 3, 4, 1, 5, 2]  # across both sequences
+    torch.manual_seed(7)
+    items = torch.utils.data.default_collate([ds[i] for i in indices])
+    torch.manual_seed(7)
+    pairs, targets = ds.batch(indices)
+    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+    flips = items[1][:, 0] != ds.batch(indices)[1][:, 0]  # some items were mirrored (roll sign)
+    assert flips.any()
+    buffer = torch.full((8, 2, H, W), float("nan"))  # larger than the batch, reused
+    torch.manual_seed(7)
+    in_buffer, targets2 = ds.batch(indices, out=buffer)
+    assert torch.equal(in_buffer, items[0]) and torch.equal(targets2, items[1])
+    assert in_buffer.data_ptr() == buffer.data_ptr()
+    with pytest.raises(ValueError, match="cannot hold"):
+        ds.batch(indices, out=torch.zeros(3, 2, H, W))
+
+
 def test_no_pair_straddles_a_border(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs)
     ds = PairDataset(seqs, image_stats, target_stats)

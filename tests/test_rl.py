@@ -23,7 +23,7 @@ def test_ppo_clipped_surrogate_hand_case():
     out = ppo_losses(new, old, adv, values=torch.zeros(2), returns=torch.ones(2), entropy=torch.zeros(2), clip=0.2)
     # sample 1: min(1.5*1, 1.2*1) = 1.2 ; sample 2: min(0.5*-1, 0.8*-1) = -0.8
     assert float(out.policy) == pytest.approx(-(1.2 - 0.8) / 2)
-    assert out.clip_fraction == pytest.approx(1.0)
+    assert float(out.clip_fraction) == pytest.approx(1.0)
     assert float(out.value) == pytest.approx(1.0)
 
 
@@ -70,13 +70,18 @@ def test_ppo_refine_raises_probability_of_good_actions():
     def dist(states):
         return torch.distributions.Independent(torch.distributions.Normal(mean.expand(len(states), 2), 0.3), 1)
 
-    critic = lambda s: torch.zeros(len(s))  # noqa: E731
+    def evaluate(states, actions):
+        d = dist(states)
+        return d.log_prob(actions), d.entropy(), torch.zeros(len(states))
+
     actions = torch.tensor([[0.5, 0.5], [-0.5, -0.5]])
     mem = PPOMemory()
     old = dist(torch.zeros(2, 1)).log_prob(actions).detach()
     mem.add(torch.zeros(2, 1, 1), actions[:, None], old[:, None], torch.zeros(2, 1), torch.tensor([1.0, 0.0]))
     opt = torch.optim.Adam([mean], lr=0.01)
-    ppo_refine(mem, dist, critic, opt, updates=20, clip=0.2)
+    logs = ppo_refine(mem, evaluate, opt, updates=20, clip=0.2)
+    assert set(logs) == {"ppo_policy", "ppo_value", "ppo_entropy", "ppo_clip_fraction"}
+    assert all(isinstance(v, float) for v in logs.values())
     moved = mean.detach()
     assert float(moved[0]) > 0.05 and float(moved[1]) > 0.05  # moved toward the rewarded action
     assert math.isfinite(float(moved.sum()))

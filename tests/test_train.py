@@ -172,3 +172,29 @@ def test_torchrun_two_cpu_processes(tiny_data, cache_dir, tmp_path):
     state = load_checkpoint(out / "checkpoints" / "last.pt")
     # 2 training sequences of 12 frames = 22 pairs; each rank takes half in batches of 4 -> 3 steps
     assert state["step"] == 3 and state["epoch"] == 1
+
+
+def test_bf16_step_learns_and_keeps_float32_weights():
+    """precision=bf16: the forward runs under bfloat16 autocast; weights, losses and PPO stay float32."""
+    from ramvo.model.factory import build_model
+    from ramvo.train.step import HybridStep
+
+    torch.manual_seed(0)
+    x, y = torch.randn(4, 2, 64, 160), torch.randn(4, 6)
+    losses = {}
+    for precision in ("fp32", "bf16"):
+        cfg = get_config("ppo-256", ["hidden=64", "glimpses=3", "height=64", "width=160", "lr=1e-3",
+                                     "ppo_updates=2", f"precision={precision}"])
+        torch.manual_seed(1)
+        model = build_model(cfg).train()
+        step = HybridStep(model, cfg)
+        logs = [step(x, y, rl_on=True) for _ in range(30)]
+        assert all(p.dtype == torch.float32 for p in model.parameters())
+        assert all(np.isfinite(v) for rec in logs for v in rec.values())
+        assert step.memory.tensors()["states"].dtype == torch.float32
+        losses[precision] = [rec["loss"] for rec in logs]
+    # same start (same weights, the forward differs only by rounding), and bf16 learns as fp32 does
+    assert losses["bf16"][0] == pytest.approx(losses["fp32"][0], rel=0.05)
+    assert losses["fp32"][-1] < 0.85 * losses["fp32"][0], losses["fp32"]
+    assert losses["bf16"][-1] < 0.85 * losses["bf16"][0], losses["bf16"]
+    assert losses["bf16"][-1] == pytest.approx(losses["fp32"][-1], rel=0.2)

@@ -48,23 +48,24 @@ __all__ = ["FLIP_SIGNS", "PairDataset", "mirror_frames", "stats_from_sequences"]
 FLIP_SIGNS = np.array([-1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
 
 
-def mirror_frames(frames: np.ndarray, cx: float) -> np.ndarray:
+def mirror_frames(frames: np.ndarray, cx: float, out: np.ndarray | None = None) -> np.ndarray:
     """Mirror images about the column ``cx``: ``float32 [..., H, W]`` -> same shape.
 
     ``out[..., v, u] = frames[..., v, 2 cx - u]`` (linear interpolation,
     0 outside the image): the image a camera with the same intrinsics sees of
-    the world mirrored through its ``y-z`` plane.
+    the world mirrored through its ``y-z`` plane. ``out``: a C-contiguous
+    float32 array of the same shape to write into (not ``frames`` itself).
     """
     h, w = frames.shape[-2:]
     src = np.ascontiguousarray(frames, dtype=np.float32).reshape(-1, h, w)
     inverse_map = np.array([[-1.0, 0.0, 2.0 * cx], [0.0, 1.0, 0.0]])
-    out = np.empty_like(src)
+    dst = np.empty_like(src) if out is None else out.reshape(-1, h, w)
     for k in range(src.shape[0]):
-        out[k] = cv2.warpAffine(
-            src[k], inverse_map, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        cv2.warpAffine(
+            src[k], inverse_map, (w, h), dst=dst[k], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
         )
-    return out.reshape(frames.shape)
+    return dst.reshape(frames.shape)
 
 
 class PairDataset(Dataset):
@@ -143,8 +144,44 @@ class PairDataset(Dataset):
         return torch.from_numpy(pair), torch.from_numpy(target.astype(np.float32))
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        flipped = self.flip and bool(torch.rand(()) < 0.5)
-        return self.item(index, flipped)
+        return self.item(index, self._draw_flip())
+
+    def _draw_flip(self) -> bool:
+        return self.flip and bool(torch.rand(()) < 0.5)
+
+    def batch(self, indices: Sequence[int], out: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Items ``indices`` stacked: ``(float32 [B, 2, H, W], float32 [B, 6])``.
+
+        Equal to collating ``[self[i] for i in indices]`` (the same flips are
+        drawn in the same order) but written straight into one batch array:
+        no per-item arrays and no collate copy. ``out``: a float32 CPU tensor of
+        at least ``B`` pairs to reuse (a fresh 100 MB array costs more in page
+        faults than filling it); the images returned are a view of it.
+        """
+        first = self.sequences[self.locate(indices[0])[0]].frames
+        h, w = first.shape[1:3]
+        shape = (len(indices), 2, h, w)
+        if out is not None and (out.dtype != torch.float32 or out.dim() != 4 or tuple(out.shape[1:]) != shape[1:]
+                                or out.shape[0] < shape[0] or not out.is_contiguous()):
+            raise ValueError(f"batch buffer of shape {tuple(out.shape)} cannot hold {shape}")
+        pairs = np.empty(shape, dtype=np.float32) if out is None else out[: shape[0]].numpy()
+        scratch = np.empty((2, h, w), dtype=np.float32) if self.flip else None
+        targets = np.empty((len(indices), 6), dtype=np.float32)
+        for b, index in enumerate(indices):
+            flipped = self._draw_flip()
+            k, t = self.locate(index)
+            seq = self.sequences[k]
+            if seq.frames.shape[1:3] != (h, w):
+                raise DataError(f"sequence {seq.name} is cached at {seq.frames.shape[2]}x{seq.frames.shape[1]}, "
+                                f"not {w}x{h} like the rest of the batch; rebuild its cache")
+            if flipped:
+                normalize(seq.frames[t : t + 2], self.image_stats, out=scratch)
+                mirror_frames(scratch, seq.principal_point_x(), out=pairs[b])
+            else:
+                normalize(seq.frames[t : t + 2], self.image_stats, out=pairs[b])
+            target = self.raw_target(index, flipped)
+            targets[b] = self.target_stats.normalize(target) if self.target_stats is not None else target
+        return torch.from_numpy(pairs), torch.from_numpy(targets)
 
 
 def stats_from_sequences(

@@ -198,8 +198,15 @@ def preprocess(gray: np.ndarray, settings: PreprocessSettings = PreprocessSettin
     return out
 
 
-def normalize(frames: np.ndarray, stats: ImageStats) -> np.ndarray:
-    """Z-score ``(x - mean) / std``: ``uint8 [..., H, W]`` -> ``float32 [..., H, W]``."""
-    out = np.asarray(frames, dtype=np.float32) - np.float32(stats.mean)
+def normalize(frames: np.ndarray, stats: ImageStats, out: np.ndarray | None = None) -> np.ndarray:
+    """Z-score ``(x - mean) / std``: ``uint8 [..., H, W]`` -> ``float32 [..., H, W]``.
+
+    ``out``: a float32 array of the frames' shape to write into (no allocation).
+    """
+    if out is None:
+        out = np.asarray(frames, dtype=np.float32) - np.float32(stats.mean)
+    else:
+        out[...] = frames
+        out -= np.float32(stats.mean)
     out *= np.float32(1.0 / stats.std)
     return out

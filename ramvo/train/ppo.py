@@ -71,7 +71,8 @@ class PPOLosses:
     policy: Tensor
     value: Tensor
     entropy: Tensor
-    clip_fraction: float
+    clip_fraction: Tensor
+    """Fraction of ratios outside [1 - clip, 1 + clip] (a 0-d tensor, no gradient)."""
 
 
 def ppo_losses(
@@ -92,7 +93,7 @@ def ppo_losses(
         policy=-surrogate.mean(),
         value=torch.nn.functional.mse_loss(values, returns.detach()),
         entropy=entropy.mean(),
-        clip_fraction=float(clipped),
+        clip_fraction=clipped.detach(),
     )
 
 
@@ -104,8 +105,7 @@ def normalise_advantages(adv: Tensor) -> Tensor:
 
 def ppo_refine(
     memory: PPOMemory,
-    distribution: Callable[[Tensor], torch.distributions.Distribution],
-    critic: Callable[[Tensor], Tensor],
+    evaluate: Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]],
     optimizer: torch.optim.Optimizer,
     updates: int,
     clip: float = 0.2,
@@ -117,31 +117,30 @@ def ppo_refine(
 ) -> dict[str, float]:
     """Run ``updates`` PPO steps on the memory; return the mean of the logged terms.
 
-    ``distribution(states)`` returns the policy over actions (log_prob summed over
-    the 2 location coordinates); ``critic(states)`` returns ``[N]`` values.
-    ``grad_hook`` is called after each backward (all-reduce in distributed runs).
+    ``evaluate(states, actions)`` returns, under the current policy and critic,
+    ``(log_prob [N], entropy [N], value [N])`` (e.g.
+    :meth:`ramvo.model.ramvo.RamVO.evaluate_policy`, closed-form Gaussian terms:
+    no distribution object is built per update). ``grad_hook`` is called after
+    each backward (all-reduce in distributed runs). The logged terms are summed
+    as tensors and read once at the end.
     """
     if len(memory) == 0 or updates <= 0:
         return {}
     m = memory.tensors()
     advantages = normalise_advantages(m["rewards"] - m["values"])
-    logs = {"ppo_policy": 0.0, "ppo_value": 0.0, "ppo_entropy": 0.0, "ppo_clip_fraction": 0.0}
+    sums = torch.zeros(4)
     for _ in range(updates):
-        dist = distribution(m["states"])
-        new_log_probs = dist.log_prob(m["actions"])
-        losses = ppo_losses(
-            new_log_probs, m["old_log_probs"], advantages, critic(m["states"]), m["rewards"], dist.entropy(), clip
-        )
+        new_log_probs, entropy, values = evaluate(m["states"], m["actions"])
+        losses = ppo_losses(new_log_probs, m["old_log_probs"], advantages, values, m["rewards"], entropy, clip)
         loss = losses.policy + value_coef * losses.value - entropy_coef * losses.entropy
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if grad_hook is not None:
             grad_hook()
         if max_grad_norm > 0 and parameters:
-            torch.nn.utils.clip_grad_norm_(parameters, max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(parameters, max_grad_norm, foreach=True)
         optimizer.step()
-        logs["ppo_policy"] += float(losses.policy.detach()) / updates
-        logs["ppo_value"] += float(losses.value.detach()) / updates
-        logs["ppo_entropy"] += float(losses.entropy.detach()) / updates
-        logs["ppo_clip_fraction"] += losses.clip_fraction / updates
-    return logs
+        sums += torch.stack([losses.policy.detach(), losses.value.detach(), losses.entropy.detach(),
+                             losses.clip_fraction])
+    means = (sums / updates).tolist()
+    return dict(zip(("ppo_policy", "ppo_value", "ppo_entropy", "ppo_clip_fraction"), means))

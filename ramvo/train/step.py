@@ -3,7 +3,8 @@
 Shared by the trainer and by ``ramvo bench`` (which times exactly this), so
 both run the same code:
 
-1. forward with a stochastic policy; per-sample ``L = MSE(xyz) + k MSE(rpy)``
+1. forward with a stochastic policy (under bfloat16 autocast with
+   ``precision="bf16"``, its outputs cast back to float32); per-sample ``L = MSE(xyz) + k MSE(rpy)``
    and reward ``R = 1 / (1 + L)`` (detached);
 2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
    REINFORCE and baseline losses (the detached states and locations keep the
@@ -91,6 +92,11 @@ class HybridStep:
         self.opt_rl = torch.optim.Adam(groups) if groups else None
         self.memory = PPOMemory(capacity=max(1, cfg.ppo_memory))
 
+    def _autocast(self, pair: Tensor) -> ContextManager[Any]:
+        if self.cfg.precision == "bf16":
+            return torch.autocast(pair.device.type, dtype=torch.bfloat16)
+        return nullcontext()
+
     def __call__(self, pair: Tensor, target: Tensor, rl_on: bool) -> dict[str, float]:
         """One update on ``pair [B,2,H,W]``, ``target [B,6]``; ``rl_on``: train the policy too.
 
@@ -98,8 +104,9 @@ class HybridStep:
         and the RL losses when they ran).
         """
         cfg = self.cfg
-        with self.guard():
-            pose, log_probs, baselines, states, actions, stds = self.forward(pair)
+        with self.guard(), self._autocast(pair):
+            outputs = self.forward(pair)
+        pose, log_probs, baselines, states, actions, stds = (o.float() for o in outputs)
         per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
         loss_sup = per_sample.mean()
         reward = reward_from_loss(per_sample)
@@ -134,8 +141,7 @@ class HybridStep:
             with self.guard():
                 ppo_logs = ppo_refine(
                     self.memory,
-                    model.locator.distribution,
-                    model.baseliner,
+                    model.evaluate_policy,
                     self.opt_rl,
                     cfg.ppo_updates,
                     clip=cfg.ppo_clip,

@@ -291,6 +291,8 @@ class Trainer:
         from torch.utils.data import DataLoader
 
         workers = 0 if self.opt.deterministic else self.cfg.num_workers
+        if workers == 0:
+            return self._in_process(batches)
         return DataLoader(
             self.train_set,
             batch_sampler=[b.tolist() for b in batches],
@@ -298,6 +300,21 @@ class Trainer:
             generator=torch.Generator().manual_seed(self.cfg.seed + self.epoch),
             persistent_workers=False,
         )
+
+    def _in_process(self, batches: list[Tensor]) -> Iterator[tuple[Tensor, Tensor]]:
+        """Batches read in this process into one reused buffer (same items and flips as a DataLoader).
+
+        Each batch is overwritten by the next, which is read only after the
+        update on it has finished (nothing keeps the images past the update).
+        """
+        buffer: Tensor | None = None
+        for b in batches:
+            if buffer is None:
+                pair, target = self.train_set.batch(b.tolist())
+                buffer = pair
+            else:
+                pair, target = self.train_set.batch(b.tolist(), out=buffer)
+            yield pair, target
 
     def train_step(self, pair: Tensor, target: Tensor) -> dict[str, float]:
         """One hybrid update (:class:`ramvo.train.step.HybridStep`) on a batch."""
