@@ -224,8 +224,8 @@ def counts(name: str, cfg: Any) -> dict[str, Any]:
     if cfg.model == "deepvo":
         from .baselines.deepvo import deepvo_macs, deepvo_param_count
 
-        params = deepvo_param_count(cfg)
-        macs = deepvo_macs(cfg)
+        params = deepvo_param_count(cfg, uncertainty=cfg.uncertainty)
+        macs = deepvo_macs(cfg, uncertainty=cfg.uncertainty)
         row = {"params": params, "params_total": params, "data_fraction": 1.0}
     else:
         from .model.cost import data_fraction, macs_per_pair, param_counts

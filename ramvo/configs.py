@@ -76,6 +76,9 @@ class RamvoConfig:
     """Weight init: "he" (Kaiming convs and linears) or "default" (PyTorch's); LSTMs always orthogonal."""
     glimpse_norm: bool = True
     """LayerNorm (no affine parameters) on the "what" vector before the product with "where"."""
+    uncertainty: bool = False
+    """ESP-VO (model "deepvo" only): a second head predicts the log-variance of each pose
+    component and training minimises the Gaussian negative log-likelihood instead of the MSE."""
 
     # ---- optimisation -------------------------------------------------------
     epochs: int = 400
@@ -169,6 +172,8 @@ class RamvoConfig:
             fail(f"ppo_clip={self.ppo_clip} must be in (0, 1)")
         if self.model == "deepvo" and (self.rl != "none" or self.policy != "center"):
             fail("model 'deepvo' has no attention: set policy=center, first_location=center, rl=none")
+        if self.uncertainty and self.model != "deepvo":
+            fail("uncertainty (the ESP-VO head) exists for model 'deepvo' only")
         if self.policy == "center" and self.first_location != "center":
             fail("policy 'center' looks only at the centre: set first_location=center")
         if self.policy != "learned" and self.rl != "none":
@@ -280,6 +285,10 @@ PRESETS: dict[str, RamvoConfig] = {
                 "for CPU budgets", model="deepvo", hidden=256, glimpses=1, policy="center",
                 first_location="center", rl="none", height=180, width=600, epochs=100, batch_size=8,
                 lr=1e-4, val_every=5),
+        _preset("espvo-small", "baseline: ESP-VO-style DeepVO-small with a log-variance head "
+                "trained by Gaussian NLL", model="deepvo", uncertainty=True, hidden=256, glimpses=1,
+                policy="center", first_location="center", rl="none", height=180, width=600,
+                epochs=100, batch_size=8, lr=1e-4, val_every=5),
         _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
                 "supervised warm-up (CPU demo on synthetic data)",
                 hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=20,

@@ -82,6 +82,7 @@ LABELS: dict[str, str] = {
     "ppo-1024": "PPO 1024",
     "deepvo": "DeepVO",
     "deepvo-small": "DeepVO (small)",
+    "espvo-small": "ESP-VO (small)",
     "classical": "classical VO (GT scale)",
     "constant": "constant motion",
     "zero": "zero motion",
@@ -123,6 +124,10 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
             "reinforce-vs-ppo", "REINFORCE against PPO, 8 glimpses and 1024 hidden units",
             ("glimpses-8", "ppo-1024"),
             labels={"glimpses-8": "REINFORCE 1024"},
+        ),
+        ExperimentPreset(
+            "uncertainty", "DeepVO against ESP-VO's uncertainty head (both small, for CPU budgets)",
+            ("deepvo-small", "espvo-small"),
         ),
         ExperimentPreset(
             "baselines", "RAM-VO against its baselines (cf. paper Table V)",

@@ -52,6 +52,7 @@ __all__ = [
     "OnnxModel",
     "TorchInference",
     "fast_model",
+    "fused",
     "max_abs_diff",
     "OnnxOdometry",
     "OPSET",
@@ -107,12 +108,27 @@ def _check_size(model: nn.Module) -> None:
         )
 
 
+def fused(model: nn.Module) -> nn.Module:
+    """An inference copy of ``model`` with its coarse glimpse encoders fused
+    (:meth:`ramvo.model.glimpse.GlimpseNetwork.fuse`): the same outputs, fewer
+    convolution calls. Models without a glimpse network are returned as they are."""
+    import copy
+
+    glimpse = getattr(model, "glimpse", None)
+    if glimpse is None or not hasattr(glimpse, "fuse"):
+        return model
+    twin = copy.deepcopy(model)
+    twin.glimpse.fuse()
+    return twin
+
+
 def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
-    """Trace ``model`` in deterministic mode on a CPU float32 copy and write ONNX to ``f``."""
+    """Trace ``model`` in deterministic mode (glimpse encoders fused) and write ONNX to ``f``."""
     import warnings
 
     cfg = _config_of(model)
     _check_size(model)
+    model = fused(model)
     was_training = model.training
     model.eval()
     example = torch.zeros(batch, 2, cfg.height, cfg.width,
@@ -244,15 +260,15 @@ class OnnxModel(nn.Module):
 
 
 class TorchInference(nn.Module):
-    """The PyTorch model in deterministic mode under ``torch.inference_mode``.
+    """The PyTorch model in deterministic mode under ``torch.inference_mode``, glimpse encoders fused.
 
     The engine used where onnxruntime is missing; returns :class:`InferenceOutput`.
     """
 
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
-        self.model = model.eval()
         self.cfg = _config_of(model)
+        self.model = fused(model).eval()
 
     def forward(self, pair: torch.Tensor, deterministic: bool = True,
                 generator: torch.Generator | None = None) -> InferenceOutput:

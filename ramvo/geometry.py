@@ -32,7 +32,6 @@ import logging
 import warnings
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .errors import GeometryError
 
@@ -57,6 +56,13 @@ __all__ = [
 ]
 
 _EULER_SEQ = "YXZ"
+
+
+def _rotation() -> type:
+    """SciPy's ``Rotation`` (imported on first use: SciPy costs ~0.5 s to import)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def _as_array(x: np.ndarray, tail: tuple[int, ...], name: str) -> np.ndarray:
@@ -124,7 +130,7 @@ def euler_from_matrix(R: np.ndarray) -> np.ndarray:
         return np.zeros(lead + (3,))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*[Gg]imbal lock.*")
-        ypr = Rotation.from_matrix(flat).as_euler(_EULER_SEQ)
+        ypr = _rotation().from_matrix(flat).as_euler(_EULER_SEQ)
     return ypr[:, ::-1].reshape(lead + (3,)).copy()
 
 
@@ -135,7 +141,7 @@ def matrix_from_euler(e: np.ndarray) -> np.ndarray:
     flat = e.reshape(-1, 3)
     if flat.shape[0] == 0:
         return np.zeros(lead + (3, 3))
-    R = Rotation.from_euler(_EULER_SEQ, flat[:, ::-1]).as_matrix()
+    R = _rotation().from_euler(_EULER_SEQ, flat[:, ::-1]).as_matrix()
     return R.reshape(lead + (3, 3))
 
 
@@ -162,7 +168,7 @@ def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     flat = R.reshape(-1, 3, 3)
     if flat.shape[0] == 0:
         return np.zeros(lead + (4,))
-    return Rotation.from_matrix(flat).as_quat().reshape(lead + (4,))
+    return _rotation().from_matrix(flat).as_quat().reshape(lead + (4,))
 
 
 def matrix_from_quat(q: np.ndarray) -> np.ndarray:
@@ -180,7 +186,7 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(norms)) or np.any(norms < 1e-12):
         bad = int(np.flatnonzero(~np.isfinite(norms) | (norms < 1e-12))[0])
         raise GeometryError(f"quaternion {bad} is zero or not finite: {flat[bad].tolist()}")
-    return Rotation.from_quat(flat).as_matrix().reshape(lead + (3, 3))
+    return _rotation().from_quat(flat).as_matrix().reshape(lead + (3, 3))
 
 
 def rotation_defect(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

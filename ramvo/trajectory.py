@@ -54,7 +54,8 @@ FORMATS: tuple[str, ...] = ("kitti", "tum")
 ROTATION_TOL = 1e-3
 
 _SPLIT = re.compile(r"[,\s]+")
-_KITTI_HELP = "a KITTI pose line needs 12 (row-major 3x4); is this a TUM file? try --format tum"
+_KITTI_HELP = ("a KITTI pose line needs 12 (row-major 3x4); a TUM line has 8 "
+               "(ramvo evaluate reads TUM files with --format tum)")
 _TUM_HELP = "a TUM line needs 8 (t tx ty tz qx qy qz qw); is this a KITTI file? try --format kitti"
 
 

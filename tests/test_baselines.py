@@ -196,6 +196,34 @@ def test_factory_builds_deepvo():
         assert isinstance(build_model(deepvo_config()), DeepVO)
 
 
+def test_espvo_config_trains_on_the_gaussian_nll():
+    """uncertainty=True: the factory adds the log-variance head and HybridStep minimises the NLL."""
+    from ramvo.configs import get_config
+    from ramvo.errors import ConfigError
+    from ramvo.model.cost import param_counts
+    from ramvo.model.factory import build_model
+    from ramvo.train.step import HybridStep
+
+    cfg = deepvo_config(uncertainty=True, lr=1e-3)
+    torch.manual_seed(0)
+    model = build_model(cfg).train()
+    assert model.log_var_head is not None
+    assert param_counts(cfg)["params"] == sum(p.numel() for p in model.parameters())
+    step = HybridStep(model, cfg)
+    x, y = torch.randn(2, 2, 96, 320), torch.randn(2, 6)
+    before = model.log_var_head.weight.detach().clone()
+    logs = [step(x, y, rl_on=False) for _ in range(15)]
+    assert {"nll", "log_var", "loss"} <= set(logs[0])
+    out, log_var = model.forward_uncertain(x)
+    expected = gaussian_nll(out.pose, log_var, y).mean()
+    assert logs[-1]["nll"] > float(expected) - 1.0  # the logged NLL is the one being minimised
+    assert logs[-1]["nll"] < logs[0]["nll"]
+    assert not torch.equal(model.log_var_head.weight.detach(), before)  # the variance head learns
+    assert get_config("espvo-small").uncertainty and get_config("espvo-small").model == "deepvo"
+    with pytest.raises(ConfigError, match="deepvo"):
+        get_config("ppo-256", ["uncertainty=true"])
+
+
 def test_gaussian_nll_values_and_minimum():
     pred = torch.tensor([[1.0, 0.0, 0.0, 0.0, 0.0, 2.0]])
     target = torch.zeros(1, 6)

@@ -138,8 +138,9 @@ def test_partial_chunks_with_changed_sources_are_redone(tmp_path: Path, monkeypa
 def test_frames_of_different_sizes(tmp_path: Path) -> None:
     root = make_kitti(tmp_path / "data", n=4)
     assert cv2.imwrite(str(root / "sequences/00/image_0/000003.png"), np.zeros((50, 60), np.uint8))
-    with pytest.raises(DataError, match="differ in size"):
+    with pytest.raises(DataError, match="differ in size") as info:
         build_cache(root, "00", cache_dir=tmp_path / "cache", settings=SMALL, workers=1, progress=False)
+    assert "60x50 from 000003.png" in str(info.value)  # the odd frame itself, not its chunk
 
 
 def test_cache_locations(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

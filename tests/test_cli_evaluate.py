@@ -197,7 +197,7 @@ GOOD_LINE = b"1 0 0 0 0 1 0 0 0 0 1 0\n"
 @pytest.mark.parametrize(
     "content, fragments",
     [
-        (GOOD_LINE + b"1 0 0 0 0 1 0 0 0 0 1\n", ["bad.txt, line 2", "has 11 numbers", "try --format tum"]),
+        (GOOD_LINE + b"1 0 0 0 0 1 0 0 0 0 1\n", ["bad.txt, line 2", "has 11 numbers", "--format tum"]),
         (GOOD_LINE + b"1 0 0 0 0 1 0 x 0 0 1 0\n", ["bad.txt, line 2", "'x' is not a number"]),
         (b"1 0 0 0 0 1 0 nan 0 0 1 0\n", ["bad.txt, line 1", "nan"]),
         (b"", ["bad.txt", "no pose line"]),

@@ -11,6 +11,7 @@ import torch
 from ramvo.configs import get_config
 from ramvo.errors import ModelError
 from ramvo.model.cost import data_fraction, macs_by_part, macs_per_pair, param_counts
+from ramvo.model.factory import build_model
 from ramvo.model.glimpse import GlimpseSensor, location_to_pixels, pixels_to_location
 from ramvo.model.ramvo import RamVO
 
@@ -310,3 +311,27 @@ def test_deterministic_forward_exports_to_onnx():
         ref = model(x, deterministic=True)
     np.testing.assert_allclose(pose, ref.pose.numpy(), atol=1e-5)
     np.testing.assert_allclose(locations, ref.locations.numpy(), atol=1e-5)
+
+
+def test_fused_coarse_encoders_give_the_same_outputs():
+    """GlimpseNetwork.fuse runs P2 and P3 as one grouped stack: same outputs, same weights on disk."""
+    from ramvo.export import fused
+    from ramvo.model.glimpse import GroupedEncoders
+
+    cfg = get_config("ppo-256", ["height=96", "width=320", "glimpses=3"])
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    twin = fused(model)
+    assert isinstance(twin.glimpse.coarse, GroupedEncoders) and model.glimpse.coarse is None
+    assert twin.state_dict().keys() == model.state_dict().keys()
+    pair = torch.randn(3, 2, 96, 320)
+    with torch.inference_mode():
+        a, b = model(pair, deterministic=True), twin(pair, deterministic=True)
+    assert torch.allclose(a.pose, b.pose, atol=1e-5) and torch.equal(a.locations.round(decimals=4), b.locations.round(decimals=4))
+    patches = torch.randn(2, 2, 2, 32, 32)
+    with torch.inference_mode():
+        sep = torch.cat([enc(patches[:, k]) for k, enc in enumerate(model.glimpse.encoders[1:])], dim=1)
+        assert torch.allclose(twin.glimpse.coarse(patches), sep, atol=1e-5)
+    assert twin.glimpse.unfuse().coarse is None
+    with pytest.raises(ValueError, match="same architecture"):
+        GroupedEncoders(list(model.glimpse.encoders))  # P1 differs from P2, P3

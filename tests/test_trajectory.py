@@ -145,7 +145,7 @@ def test_wrong_column_count_names_line_and_suggests_tum() -> None:
     msg = _kitti_error(IDENTITY_LINE + "# x\n" + "1 0 0 0 0 1 0 0 0 0 1\n")
     assert "line 3" in msg
     assert "has 11 numbers, a KITTI pose line needs 12 (row-major 3x4)" in msg
-    assert "try --format tum" in msg
+    assert "--format tum" in msg
 
 
 def test_tum_with_kitti_file_suggests_kitti() -> None:

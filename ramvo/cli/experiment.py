@@ -14,6 +14,7 @@ PRESETS_HELP = {
     "table2": "1 centre / 1 random / 4 / 8 / 8 random / 12 glimpses (Table II)",
     "table3": "PPO with 256, 512, 1024 hidden units (Table III)",
     "reinforce-vs-ppo": "8 glimpses with REINFORCE against PPO 1024",
+    "uncertainty": "DeepVO-small against ESP-VO-small (log-variance head, Gaussian NLL)",
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
 }
 

@@ -261,7 +261,7 @@ def _process_chunk(
     try:
         for i, p in enumerate(paths):
             gray = load_gray(p)
-            sizes.append((int(gray.shape[1]), int(gray.shape[0])))
+            sizes.append((int(gray.shape[1]), int(gray.shape[0])))  # one per frame, in order
             out[start + i] = preprocess(gray, settings)
         out.flush()
     finally:
@@ -407,7 +407,11 @@ class CacheBuilder:
 
                 def on_done(index: int, sizes: list[tuple[int, int]]) -> None:
                     state["done"][str(index)] = keys[index]
-                    state["sizes"][str(index)] = sorted(set(sizes))
+                    # each distinct (width, height) of the chunk with the offset of its first frame
+                    firsts: dict[tuple[int, int], int] = {}
+                    for offset, size in enumerate(sizes):
+                        firsts.setdefault(size, offset)
+                    state["sizes"][str(index)] = [[w, h, i] for (w, h), i in sorted(firsts.items())]
                     _write_json(partial / _PROGRESS, state)
                     bar.update(len(sizes))
 
@@ -510,11 +514,13 @@ def build_cache(
 def _single_size(seq: KittiSequence, sizes: dict[str, Any], bounds: list[tuple[int, int]]) -> tuple[int, int]:
     """The one source frame size of the sequence; DataError if the frames differ in size."""
     seen: dict[tuple[int, int], int] = {}
-    for k, chunk_sizes in sizes.items():
-        for s in chunk_sizes:
-            seen.setdefault((int(s[0]), int(s[1])), bounds[int(k)][0])
+    for k, chunk_sizes in sorted(sizes.items(), key=lambda kv: int(kv[0])):
+        for s in chunk_sizes:  # [w, h, offset of its first frame in the chunk] ([w, h] before)
+            offset = int(s[2]) if len(s) > 2 else 0
+            seen.setdefault((int(s[0]), int(s[1])), bounds[int(k)][0] + offset)
     if len(seen) != 1:
-        listing = "; ".join(f"{w}x{h} (chunk from {seq.frames[i].name})" for (w, h), i in sorted(seen.items()))
+        listing = "; ".join(f"{w}x{h} from {seq.frames[i].name}"
+                            for (w, h), i in sorted(seen.items(), key=lambda kv: kv[1]))
         raise DataError(
             f"frames of sequence {seq.name} in {seq.folder / 'image_0'} differ in size ({listing}); "
             "one sequence must come from one camera"

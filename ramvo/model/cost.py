@@ -32,7 +32,7 @@ def param_counts(cfg: RamvoConfig) -> dict[str, int]:
     if cfg.model == "deepvo":
         from ramvo.baselines.deepvo import deepvo_param_count
 
-        n = deepvo_param_count(cfg)
+        n = deepvo_param_count(cfg, uncertainty=cfg.uncertainty)
         return {"params": n, "params_total": n}
     model = _meta_model(cfg)
     return {"params": model.paper_param_count(), "params_total": model.total_param_count()}
@@ -75,7 +75,7 @@ def macs_per_pair(cfg: RamvoConfig) -> int:
     if cfg.model == "deepvo":
         from ramvo.baselines.deepvo import deepvo_macs
 
-        return deepvo_macs(cfg)
+        return deepvo_macs(cfg, uncertainty=cfg.uncertainty)
     parts = macs_by_part(cfg)
     return sum(v for k, v in parts.items() if k != "baseliner")
 

@@ -19,5 +19,5 @@ def build_model(cfg: RamvoConfig) -> torch.nn.Module:
     if cfg.model == "deepvo":
         from ..baselines.deepvo import DeepVO
 
-        return DeepVO(cfg)
+        return DeepVO(cfg, uncertainty=cfg.uncertainty)
     raise ConfigError(f"unknown model {cfg.model!r}; valid: {', '.join(MODELS)}")

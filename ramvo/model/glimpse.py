@@ -166,6 +166,50 @@ class PatchEncoder(nn.Module):
         return F.relu(self.fc(self.convs(x).flatten(1)))
 
 
+class GroupedEncoders(nn.Module):
+    """Several :class:`PatchEncoder` of one architecture run as one grouped-convolution stack.
+
+    Built from trained encoders for inference: each convolution of the stack
+    has ``groups = len(encoders)`` and holds the encoders' kernels side by
+    side, so ``n`` pipelines cost one convolution call per layer instead of
+    ``n``. The outputs equal the separate encoders' up to float rounding. The
+    weights are detached copies kept as non-persistent buffers: not trained,
+    not in the state dict (the training layout and checkpoints are unchanged).
+    """
+
+    def __init__(self, encoders: list[PatchEncoder]) -> None:
+        super().__init__()
+        n = len(encoders)
+        convs = [[m for m in e.convs if isinstance(m, nn.Conv2d)] for e in encoders]
+        if len({len(c) for c in convs}) != 1:
+            raise ValueError("grouped encoders need the same architecture")
+        self.groups = n
+        self.layers: list[tuple[int, int]] = []  # (stride, padding) per convolution
+        for k, first in enumerate(convs[0]):
+            if any((c[k].in_channels, c[k].out_channels, c[k].kernel_size, c[k].stride, c[k].padding)
+                   != (first.in_channels, first.out_channels, first.kernel_size, first.stride, first.padding)
+                   for c in convs):
+                raise ValueError("grouped encoders need the same architecture")
+            self.register_buffer(f"w{k}", torch.cat([c[k].weight.detach() for c in convs]).clone(),
+                                 persistent=False)
+            self.register_buffer(f"b{k}", torch.cat([c[k].bias.detach() for c in convs]).clone(),
+                                 persistent=False)
+            self.layers.append((first.stride[0], first.padding[0]))
+        for k, e in enumerate(encoders):
+            self.register_buffer(f"fc_w{k}", e.fc.weight.detach().clone(), persistent=False)
+            self.register_buffer(f"fc_b{k}", e.fc.bias.detach().clone(), persistent=False)
+
+    def forward(self, patches: torch.Tensor) -> torch.Tensor:
+        """``[B, n, 2, p, p]`` (one patch per encoder) -> ``[B, n * out]`` (the encoders' outputs, concatenated)."""
+        x = patches.flatten(1, 2).contiguous(memory_format=torch.channels_last)
+        for k, (stride, padding) in enumerate(self.layers):
+            x = F.relu(F.conv2d(x, getattr(self, f"w{k}"), getattr(self, f"b{k}"), stride=stride,
+                                padding=padding, groups=self.groups))
+        parts = x.chunk(self.groups, dim=1)  # encoder k in channels k*C .. (k+1)*C - 1
+        return torch.cat([F.relu(F.linear(part.flatten(1), getattr(self, f"fc_w{k}"), getattr(self, f"fc_b{k}")))
+                          for k, part in enumerate(parts)], dim=1)
+
+
 class GlimpseNetwork(nn.Module):
     """Sensor + encoders: (pair, l) -> glimpse vector g = what * where, ``[B, 512]``.
 
@@ -188,9 +232,31 @@ class GlimpseNetwork(nn.Module):
                      else nn.Identity())
         self.where = nn.Sequential(nn.Linear(2, 256), nn.ReLU(), nn.Linear(256, self.out_features))
 
+        self.coarse: GroupedEncoders | None = None
+        """P2 and P3 fused into one grouped stack (:meth:`fuse`, inference only), else None."""
+
+    def fuse(self) -> GlimpseNetwork:
+        """Run the coarse encoders P2, P3 as one :class:`GroupedEncoders` (in place; for inference).
+
+        Halves the convolution calls of the coarse scales. The fused weights
+        are copies taken now: call it after training, on a model that is not
+        trained further (its separate encoders and state-dict keys stay;
+        :meth:`unfuse` undoes it).
+        """
+        if len(self.encoders) > 2:
+            self.coarse = GroupedEncoders(list(self.encoders[1:]))
+        return self
+
+    def unfuse(self) -> GlimpseNetwork:
+        self.coarse = None
+        return self
+
     def encode(self, patches: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
         """``patches [B, scales, 2, p, p]``, ``l [B, 2]`` -> ``g [B, 512]``."""
-        what = torch.cat([enc(patches[:, k]) for k, enc in enumerate(self.encoders)], dim=1)
+        if self.coarse is not None:
+            what = torch.cat([self.encoders[0](patches[:, 0]), self.coarse(patches[:, 1:])], dim=1)
+        else:
+            what = torch.cat([enc(patches[:, k]) for k, enc in enumerate(self.encoders)], dim=1)
         return self.norm(what) * self.where(l)
 
     def look(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:

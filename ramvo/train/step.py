@@ -5,7 +5,8 @@ both run the same code:
 
 1. forward with a stochastic policy (under bfloat16 autocast with
    ``precision="bf16"``, its outputs cast back to float32); per-sample ``L = MSE(xyz) + k MSE(rpy)``
-   and reward ``R = 1 / (1 + L)`` (detached);
+   and reward ``R = 1 / (1 + L)`` (detached); a model with the ESP-VO head
+   trains on the Gaussian NLL instead (the logged ``loss`` stays the MSE);
 2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
    REINFORCE and baseline losses (the detached states and locations keep the
    graphs apart); gradient clipping of both parameter groups;
@@ -42,15 +43,24 @@ def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Te
 
 
 class _Forward(torch.nn.Module):
-    """Wraps the model so that DDP sees a plain tuple of tensors."""
+    """Wraps the model so that DDP sees a plain tuple of tensors.
+
+    The tuple ends with the predicted log-variance ``[B, 6]`` of a model with
+    the ESP-VO uncertainty head (``cfg.uncertainty``), an empty tensor otherwise.
+    """
 
     def __init__(self, model: torch.nn.Module) -> None:
         super().__init__()
         self.model = model
+        self.uncertain = bool(getattr(getattr(model, "cfg", None), "uncertainty", False))
 
     def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
-        out = self.model(pair)
-        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds
+        if self.uncertain:
+            out, log_var = self.model.forward_uncertain(pair)
+        else:
+            out = self.model(pair)
+            log_var = out.pose.new_zeros(0)
+        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var
 
 
 def _default_fail(what: str) -> Exception:
@@ -106,13 +116,20 @@ class HybridStep:
         cfg = self.cfg
         with self.guard(), self._autocast(pair):
             outputs = self.forward(pair)
-        pose, log_probs, baselines, states, actions, stds = (o.float() for o in outputs)
+        pose, log_probs, baselines, states, actions, stds, log_var = (o.float() for o in outputs)
         per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
-        loss_sup = per_sample.mean()
         reward = reward_from_loss(per_sample)
+        logs: dict[str, float] = {}
+        if log_var.numel() > 0:  # ESP-VO: the Gaussian NLL trains the pose and its variance
+            from ..baselines.deepvo import gaussian_nll
+
+            loss_sup = gaussian_nll(pose, log_var, target).mean()
+            logs["nll"] = float(loss_sup.detach())
+            logs["log_var"] = float(log_var.mean().detach())
+        else:
+            loss_sup = per_sample.mean()
         rl_on = rl_on and log_probs.numel() > 0 and self.opt_rl is not None
         total = loss_sup
-        logs: dict[str, float] = {}
         if rl_on and cfg.rl == "reinforce":
             rl = reinforce_losses(log_probs, baselines, reward)
             total = total + rl.reinforce + rl.baseline
@@ -155,7 +172,7 @@ class HybridStep:
                 raise self.fail(f"PPO {', '.join(bad)}")
             logs.update(ppo_logs)
         logs.update(
-            loss=float(loss_sup.detach()),
+            loss=float(per_sample.mean().detach()),
             loss_trans=float(l_trans.mean().detach()),
             loss_rot=float(l_rot.mean().detach()),
             reward=float(reward.mean()),
