@@ -324,6 +324,9 @@ def _engine(model: Any, cfg: Any, engine: str, threads: int) -> Callable[[Any], 
         return OnnxModel.from_model(model, threads)
     if engine != "torch":
         raise BenchError(f"unknown engine {engine!r}; choose torch, onnx or both")
+    from .export import fused
+
+    model = fused(model)  # what Odometry runs: the coarse glimpse encoders as one grouped stack
 
     def run(pair: Any) -> Any:
         with torch.inference_mode():

@@ -123,12 +123,16 @@ def fused(model: nn.Module) -> nn.Module:
 
 
 def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
-    """Trace ``model`` in deterministic mode (glimpse encoders fused) and write ONNX to ``f``."""
+    """Trace ``model`` in deterministic mode and write ONNX to ``f``.
+
+    The glimpse encoders are exported unfused: onnxruntime runs the grouped
+    convolutions of :func:`fused` about 6 % slower than the separate ones
+    (PyTorch eager runs them about 6 % faster, so :class:`TorchInference` fuses).
+    """
     import warnings
 
     cfg = _config_of(model)
     _check_size(model)
-    model = fused(model)
     was_training = model.training
     model.eval()
     example = torch.zeros(batch, 2, cfg.height, cfg.width,

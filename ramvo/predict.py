@@ -110,7 +110,10 @@ class Odometry:
         settings: PreprocessSettings | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
-        self.model = model.to(device).eval()
+        from .export import fused
+
+        # an inference copy with the coarse glimpse encoders fused (same outputs, fewer calls)
+        self.model = fused(model.to(device)).eval()
         self.config = config
         self.image_stats = image_stats
         self.target_stats = target_stats

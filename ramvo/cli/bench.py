@@ -68,5 +68,7 @@ def run(args: argparse.Namespace) -> int:
         if options.timing:
             print(f"# {threads} thread(s); latency at batch 1 (median, min-max); "
                   "floor = GFLOP / matmul GFLOP/s; pairs/s @batch; train = samples/s @batch")
+        if options.overrides:
+            print(f"# every network config with {', '.join(options.overrides)}")
         print(format_table(rows))
     return 0
