@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from ramvo.data import cache as cache_mod
-from ramvo.data.cache import CacheBuilder, build_cache, dataset_cache_dir, default_cache_dir, open_cache
+from ramvo.data.cache import (CacheBuilder, build_cache, cache_folder_name, dataset_cache_dir, default_cache_dir,
+                              open_cache)
 from ramvo.data.preprocess import PreprocessSettings, load_gray, preprocess
 from ramvo.errors import CacheError, DataError
 from test_kitti import KITTI, assert_one_line_error, make_kitti, needs_kitti, run_cli, truncate
@@ -45,13 +46,14 @@ def test_build_open_reuse(tmp_path: Path) -> None:
     seq_frames = sorted((root / "sequences/00/image_0").iterdir())
     for t, expected in enumerate(_expected(seq_frames, SMALL)):
         np.testing.assert_array_equal(cached.frames[t], expected)
-    assert cached.path == dataset_cache_dir(root, tmp_path / "cache") / "00"
+    assert cached.path == dataset_cache_dir(root, tmp_path / "cache") / cache_folder_name("00", SMALL)
+    assert cache_folder_name("00", PreprocessSettings()) == "00"  # the default 1200x360 keeps the plain name
     manifest = json.loads((cached.path / "manifest.json").read_text())
     assert manifest["format_version"] == cache_mod.FORMAT_VERSION and manifest["frame_count"] == 10
     assert manifest["settings"] == SMALL.to_dict()
     assert [f[0] for f in manifest["sources"]["frames"]] == [p.name for p in seq_frames]
     assert manifest["sources"]["calib"][0] == "calib.txt" and manifest["sources"]["poses"][0] == "00.txt"
-    assert not list(cached.path.parent.glob(".00.partial"))
+    assert not list(cached.path.parent.glob(".00*.partial"))
 
     t0 = time.perf_counter()
     again = build_cache(root, "00", cache_dir=tmp_path / "cache", settings=SMALL, workers=2, progress=False)
@@ -60,13 +62,20 @@ def test_build_open_reuse(tmp_path: Path) -> None:
     assert opened.status == "reused" and opened.frames.shape == (10, 36, 120)
 
 
-def test_open_missing_or_stale_cache_says_run_prepare(tmp_path: Path) -> None:
+def test_open_missing_or_stale_cache_says_how_to_build_it(tmp_path: Path) -> None:
     root = make_kitti(tmp_path / "data", n=3)
-    with pytest.raises(CacheError, match="ramvo prepare --data .* --sequences 00"):
-        open_cache(root, "00", cache_dir=tmp_path / "cache", settings=SMALL)
-    build_cache(root, "00", cache_dir=tmp_path / "cache", settings=SMALL, workers=1, progress=False)
-    with pytest.raises(CacheError, match="settings changed.*ramvo prepare"):
-        open_cache(root, "00", cache_dir=tmp_path / "cache", settings=PreprocessSettings(width=60, height=18))
+    cdir = tmp_path / "cache"
+    with pytest.raises(CacheError, match="no cache.*ramvo prepare --data .* --sequences 00 --cache"):
+        open_cache(root, "00", cache_dir=cdir)  # the default settings: what ramvo prepare builds
+    with pytest.raises(CacheError, match="no cache.*build it at 120x36 with ramvo.data.cache.build_cache"):
+        open_cache(root, "00", cache_dir=cdir, settings=SMALL)
+    build_cache(root, "00", cache_dir=cdir, settings=SMALL, workers=1, progress=False)
+    assert open_cache(root, "00", cache_dir=cdir, settings=SMALL).status == "reused"
+    frame = root / "sequences/00/image_0/000001.png"
+    st = frame.stat()
+    os.utime(frame, ns=(st.st_atime_ns, st.st_mtime_ns + 5_000_000_000))
+    with pytest.raises(CacheError, match="no valid cache of sequence 00 in .*00.120x36-"):
+        open_cache(root, "00", cache_dir=cdir, settings=SMALL)  # stale: a source frame changed
 
 
 def test_invalidation(tmp_path: Path) -> None:
@@ -88,6 +97,9 @@ def test_invalidation(tmp_path: Path) -> None:
     changed = build(other)
     assert changed.status == "built" and changed.frames.shape == (6, 18, 60)
     assert build(other).status == "reused"
+    # each settings has its own folder: switching back and forth rebuilds nothing
+    assert build().status == "reused" and build(other).status == "reused"
+    assert changed.path.parent == rebuilt.path.parent and changed.path.name.startswith("00.60x18-")
     # poses are read from the dataset, not cached: editing them needs no rebuild
     (root / "poses" / "00.txt").write_text((root / "poses" / "00.txt").read_text())
     assert build(other).status == "reused"
@@ -103,16 +115,18 @@ def test_corrupt_frame_leaves_no_cache_and_the_next_run_resumes(tmp_path: Path, 
     with pytest.raises(DataError, match=f"cannot decode frame {bad}"):
         build_cache(root, "00", cache_dir=cdir, settings=SMALL, workers=2, progress=False)
     base = dataset_cache_dir(root, cdir)
-    assert not (base / "00").exists()
+    assert not (base / cache_folder_name("00", SMALL)).exists()
+    assert (base / f".{cache_folder_name('00', SMALL)}.partial").exists()
     with pytest.raises(CacheError):
         open_cache(root, "00", cache_dir=cdir, settings=SMALL)
-    progress = json.loads((base / ".00.partial" / "progress.json").read_text())
+    partial = base / f".{cache_folder_name('00', SMALL)}.partial"
+    progress = json.loads((partial / "progress.json").read_text())
     assert progress["done"] and "4" not in progress["done"]  # chunk 4 holds frame 17
 
     bad.write_bytes(good_bytes)
     resumed = build_cache(root, "00", cache_dir=cdir, settings=SMALL, workers=2, progress=False)
     assert resumed.status == "resumed"
-    assert not (base / ".00.partial").exists()
+    assert not partial.exists()
     clean = build_cache(root, "00", cache_dir=tmp_path / "clean", settings=SMALL, workers=1, progress=False)
     assert clean.status == "built"
     _assert_frames_equal(resumed.frames, clean.frames)

@@ -8,6 +8,9 @@ Layout, under the cache folder (``--cache``, else ``$RAMVO_CACHE``, else
       XX/frames.npy                uint8 [N, 360, 1200], read with np.load(mmap_mode="r")
       XX/manifest.json             format version, settings, frame count, shape,
                                    source frames (name, size, mtime) and calib/poses/times
+      XX.600x180-1a2b3c/           the same sequence preprocessed with other settings
+                                   (size and a hash of the settings; the default
+                                   1200x360 settings use the plain name XX)
       .XX.partial/                 a build in progress (frames.npy + progress.json)
       .XX.lock                     held while a process builds XX
 
@@ -58,6 +61,7 @@ __all__ = [
     "CachedSequence",
     "default_cache_dir",
     "dataset_cache_dir",
+    "cache_folder_name",
     "build_cache",
     "CacheBuilder",
     "open_cache",
@@ -224,6 +228,19 @@ def _open_valid(
     )
 
 
+def cache_folder_name(name: str, settings: PreprocessSettings) -> str:
+    """Folder of sequence ``name`` under the dataset's cache folder for ``settings``.
+
+    ``XX`` for the default settings, ``XX.<W>x<H>-<hash>`` for any other, so
+    caches at several resolutions (RAM-VO at 1200x360, DeepVO-small at 600x180)
+    live side by side instead of rebuilding each other.
+    """
+    if settings == PreprocessSettings():
+        return name
+    digest = hashlib.sha1(json.dumps(settings.to_dict(), sort_keys=True).encode("utf-8")).hexdigest()[:6]
+    return f"{name}.{settings.width}x{settings.height}-{digest}"
+
+
 def open_cache(
     root: str | Path,
     name: str,
@@ -232,14 +249,16 @@ def open_cache(
 ) -> CachedSequence:
     """Open the valid cache of sequence ``name``; :class:`CacheError` if it is missing or stale."""
     seq = read_sequence(root, name)
-    folder = dataset_cache_dir(seq.root, cache_dir) / name
+    folder = dataset_cache_dir(seq.root, cache_dir) / cache_folder_name(name, settings)
     cached = _open_valid(seq, folder, settings, [_stat(p) for p in seq.frames], "reused")
     if isinstance(cached, str):
-        raise CacheError(
-            f"no valid cache of sequence {name} in {folder} ({cached}); "
-            f"run: ramvo prepare --data {seq.root} --sequences {name}"
-            + (f" --cache {cache_dir}" if cache_dir is not None else "")
-        )
+        if settings == PreprocessSettings():
+            how = (f"run: ramvo prepare --data {seq.root} --sequences {name}"
+                   + (f" --cache {cache_dir}" if cache_dir is not None else ""))
+        else:  # ramvo prepare builds the default 1200x360 settings only
+            how = (f"build it at {settings.width}x{settings.height} with "
+                   "ramvo.data.cache.build_cache(..., settings=...) (ramvo train does so itself)")
+        raise CacheError(f"no valid cache of sequence {name} in {folder} ({cached}); {how}")
     return cached
 
 
@@ -375,9 +394,10 @@ class CacheBuilder:
         settings = self.settings
         seq = read_sequence(self.root, name)
         base = self._base(seq)
-        folder = base / name
+        key = cache_folder_name(name, settings)
+        folder = base / key
         frame_stats = [_stat(p) for p in seq.frames]
-        with _lock(base / f".{name}.lock"):
+        with _lock(base / f".{key}.lock"):
             cached = _open_valid(seq, folder, settings, frame_stats, "reused")
             if not isinstance(cached, str):
                 logger.debug("cache of %s is valid: %s", name, folder)
@@ -388,7 +408,7 @@ class CacheBuilder:
             n = len(seq)
             bounds = _chunk_bounds(n)
             keys = [_chunk_key(frame_stats[s:e]) for s, e in bounds]
-            partial = base / f".{name}.partial"
+            partial = base / f".{key}.partial"
             _check_space(base, n * settings.height * settings.width)
             state, todo = _prepare_partial(partial, settings, n, keys)
             already = sum(e - s for i, (s, e) in enumerate(bounds) if i not in todo)
