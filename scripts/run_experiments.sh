@@ -3,28 +3,34 @@
 # shared real KITTI subset (train 00, 02, 05 / test 07) and on a synthetic
 # dataset (train 00, 01 / test 02, 300 frames each), 3 seeds, on the CPU.
 #
-#   bash scripts/run_experiments.sh [EPOCHS] [OUT]
+#   bash scripts/run_experiments.sh [KITTI_EPOCHS] [SYNTH_EPOCHS] [OUT]
+#   DATASETS=synthetic bash scripts/run_experiments.sh ...   # one dataset only
 #
 # Resumable: rerun the same command after an interruption and finished runs
 # are reused, the interrupted one resumes. The budget, the same for every
-# config: EPOCHS epochs (default 5) at batch 16, Adam 3e-4 (policy 1e-5),
-# horizontal flips, bfloat16 autocast; table2 at H=256 instead of the
-# paper's 1024 to fit the machine. Results: OUT/{kitti-subset,synthetic}/<preset>/results.{md,csv,json}
+# config of a dataset: KITTI_EPOCHS (default 5) and SYNTH_EPOCHS (default 4)
+# epochs at batch 16, Adam 3e-4 (policy 1e-5), horizontal flips, bfloat16
+# autocast; table2 at H=256 instead of the paper's 1024 to fit the machine.
+# Results: OUT/{kitti-subset,synthetic}/<preset>/results.{md,csv,json}
 set -euo pipefail
 cd "$(dirname "$0")/.."
-EPOCHS=${1:-5}
-OUT=${2:-runs/experiments}
+KITTI_EPOCHS=${1:-5}
+SYNTH_EPOCHS=${2:-4}
+OUT=${3:-runs/experiments}
 KITTI=${RAMVO_KITTI:-../shared/data/kitti}
 SYNTH=$OUT/synthetic-data
 RAMVO=.venv/bin/ramvo
-COMMON=(--seeds 3 --epochs "$EPOCHS" --no-progress
+COMMON=(--seeds 3 --no-progress
         --set batch_size=16 --set lr=3e-4 --set rl_lr=1e-5 --set flip_augment=true
         --set precision=bf16 --set num_workers=0 --set val_every=100)
 
-$RAMVO synth --out "$SYNTH" --sequences 00 01 02 --frames 300 --seed 0 --no-progress
+if [ ! -f "$SYNTH/poses/02.txt" ]; then  # the generator is deterministic: made once
+    $RAMVO synth --out "$SYNTH" --sequences 00 01 02 --frames 300 --seed 0 --no-progress
+fi
 
-for data in kitti-subset synthetic; do
-    root=$KITTI; [ "$data" = synthetic ] && root=$SYNTH
+for data in ${DATASETS:-kitti-subset synthetic}; do
+    root=$KITTI; epochs=$KITTI_EPOCHS
+    [ "$data" = synthetic ] && root=$SYNTH && epochs=$SYNTH_EPOCHS
     for preset in table3 baselines table2; do
         extra=(); [ "$preset" = table2 ] && extra=(--set hidden=256)
         dir=$OUT/$data/$preset
@@ -34,6 +40,7 @@ for data in kitti-subset synthetic; do
         fi
         echo "== $data $preset -> $dir ($(date -u +%H:%M:%S))"
         /usr/bin/time -f "   $data $preset: %e s wall" \
-            $RAMVO experiment --preset "$preset" --data "$root" --out "$dir" "${COMMON[@]}" "${extra[@]}"
+            $RAMVO experiment --preset "$preset" --data "$root" --out "$dir" --epochs "$epochs" \
+            "${COMMON[@]}" "${extra[@]}"
     done
 done
