@@ -216,7 +216,7 @@ def test_espvo_config_trains_on_the_gaussian_nll():
     assert {"nll", "log_var", "loss"} <= set(logs[0])
     out, log_var = model.forward_uncertain(x)
     expected = gaussian_nll(out.pose, log_var, y).mean()
-    assert logs[-1]["nll"] > float(expected) - 1.0  # the logged NLL is the one being minimised
+    assert logs[-1]["nll"] > float(expected.detach()) - 1.0  # the logged NLL is the one being minimised
     assert logs[-1]["nll"] < logs[0]["nll"]
     assert not torch.equal(model.log_var_head.weight.detach(), before)  # the variance head learns
     assert get_config("espvo-small").uncertainty and get_config("espvo-small").model == "deepvo"
