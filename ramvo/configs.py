@@ -16,6 +16,7 @@ This module imports only the standard library.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import typing
@@ -210,9 +211,21 @@ class RamvoConfig:
                               f"valid keys: {', '.join(field_names())}")
         return dataclasses.replace(self, **changes)
 
+    def changed_fields(self) -> dict[str, Any]:
+        """The fields whose value differs from :class:`RamvoConfig`'s defaults."""
+        defaults = _default_dict()
+        return {k: v for k, v in self.to_dict().items() if v != defaults[k]}
+
     def config_hash(self) -> str:
-        """8 hex digits of the sha1 of the canonical JSON of every field (stable across runs)."""
-        canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """8 hex digits of the sha1 of the canonical JSON of :meth:`changed_fields`.
+
+        Two configs with the same values have the same hash. Only the fields that
+        differ from the defaults enter it, so a field added to the config later
+        (with a default that keeps the old behaviour) leaves the names of
+        existing runs unchanged; changing a default, in turn, renames the runs
+        that relied on it.
+        """
+        canonical = json.dumps(self.changed_fields(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha1(canonical.encode("utf-8")).hexdigest()[:8]
 
     def describe(self) -> str:
@@ -225,6 +238,11 @@ class RamvoConfig:
 def field_names() -> list[str]:
     """Names of every config field, in declaration order."""
     return [f.name for f in dataclasses.fields(RamvoConfig)]
+
+
+@functools.lru_cache(maxsize=1)
+def _default_dict() -> dict[str, Any]:
+    return RamvoConfig().to_dict()
 
 
 def _field_types() -> dict[str, type]:

@@ -129,6 +129,11 @@ def test_dict_round_trip_hash_and_replace():
     assert len(h) == 8 and int(h, 16) >= 0
     assert RamvoConfig.from_dict(d).config_hash() == h
     assert cfg.replace(epochs=8).config_hash() != h
+    # only the fields that differ from the defaults enter the hash
+    assert set(cfg.changed_fields()) == {k for k, v in d.items() if v != RamvoConfig().to_dict()[k]}
+    assert "precision" not in cfg.changed_fields()
+    assert cfg.replace(precision="bf16").config_hash() != h
+    assert RamvoConfig.from_dict(cfg.changed_fields()) == cfg
     assert cfg.replace(epochs=8).epochs == 8 and cfg.epochs == 7
     with pytest.raises(ConfigError, match="valid keys"):
         RamvoConfig.from_dict({**d, "depth": 3})

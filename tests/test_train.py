@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from conftest import tiny_overrides
-from ramvo.configs import get_config
+from ramvo.configs import RamvoConfig, get_config
 from ramvo.errors import CheckpointError, TrainError
 from ramvo.train.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from ramvo.train.trainer import TrainOptions, train
@@ -96,6 +96,23 @@ def test_existing_run_needs_resume_and_same_config(tiny_data, cache_dir, tmp_pat
         train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
     with pytest.raises(TrainError, match="another config"):
         train(cfg.replace(lr=0.5), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
+
+
+def test_resume_a_run_saved_before_a_field_existed(tiny_data, cache_dir, tmp_path):
+    """A field added later takes its default: older runs resume, and keep their names."""
+    cfg = _cfg()
+    res = train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    state = torch.load(res.last_checkpoint, weights_only=True)
+    assert state["config"]["precision"] == RamvoConfig().precision
+    del state["config"]["precision"]  # as written by a version without the field
+    torch.save(state, res.last_checkpoint)
+    assert RamvoConfig.from_dict(state["config"]).config_hash() == cfg.config_hash()
+    resumed = train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
+    assert load_checkpoint(resumed.last_checkpoint)["epoch"] == 2
+    state["config"]["depth"] = 3  # a field this version does not know
+    torch.save(state, res.last_checkpoint)
+    with pytest.raises(TrainError, match="not valid here"):
+        train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=3, resume=True))
 
 
 class _Exploit:

@@ -42,7 +42,7 @@ import torch
 from torch import Tensor
 
 from ..configs import RamvoConfig
-from ..errors import TrainError
+from ..errors import ConfigError, TrainError
 from ..fileio import atomic_open, check_output_dir
 from . import distributed as D
 from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -220,9 +220,15 @@ class Trainer:
 
     def _restore(self) -> None:
         state = load_checkpoint(self.ckpt_dir / "last.pt", map_location=str(self.device))
-        saved_cfg = state["config"]
-        if saved_cfg != self.cfg.to_dict():
-            diff = sorted(k for k in set(saved_cfg) | set(self.cfg.to_dict()) if saved_cfg.get(k) != self.cfg.to_dict().get(k))
+        # a field added since the run started takes its default (as in config_hash)
+        try:
+            saved_cfg = RamvoConfig.from_dict(state["config"]).to_dict()
+        except ConfigError as exc:
+            raise TrainError(f"--resume: the config saved in {self.ckpt_dir / 'last.pt'} is not valid here "
+                             f"({exc}); use another --out") from None
+        current = self.cfg.to_dict()
+        if saved_cfg != current:
+            diff = sorted(k for k in current if saved_cfg[k] != current[k])
             raise TrainError(
                 f"--resume: the run in {self.run_dir} was started with another config (differs in: "
                 f"{', '.join(diff)}); resume with the same --config/--set or use another --out"
