@@ -21,6 +21,15 @@ exported graph) :func:`run_bench` returns one row (a dict) with
 ``floor_ms``          ``gflop_per_pair / matmul_gflops * 1000``: the latency if
                       the model ran at matmul speed
 ``fraction_of_floor`` ``floor_ms / latency_ms``
+``weight_mb_per_pair`` MB of weights one batch-1 forward reads (each layer call
+                      reads its weights: T times per pair for RAM-VO's glimpse
+                      network and LSTMs)
+``matvec_gb_s``       achieved GB/s of batch-1 matrix-vector products cycling
+                      through a working set of the model's size, same threads
+``memory_floor_ms``   ``weight_mb_per_pair / matvec_gb_s``: the latency if the
+                      weights streamed at that rate. At batch 1 the larger of
+                      the two floors bounds the latency (ppo-1024's LSTMs make
+                      it memory-bound)
 ``stream_frames_s``   (``stream``) frames/s of :meth:`ramvo.predict.Odometry.step`
                       on real KITTI frames, decoding and preprocessing included
 ===================== =========================================================
@@ -56,6 +65,7 @@ __all__ = [
     "Timing",
     "time_calls",
     "matmul_gflops",
+    "matvec_gb_s",
     "resolve_config",
     "counts",
     "TrainStep",
@@ -178,6 +188,31 @@ def matmul_gflops(threads: int, n: int = 2048, runs: int = 10) -> float:
     return 2.0 * n**3 / t.median / 1e9
 
 
+def matvec_gb_s(threads: int, working_set_bytes: float, runs: int = 10) -> float:
+    """Achieved GB/s of batch-1 float32 matrix-vector products that cycle through
+    ``working_set_bytes`` of weights (4096 x 1024 matrices, at least one), ``threads`` threads.
+
+    A batch-1 forward reads every weight of each layer it calls; this is the rate
+    at which this machine streams a working set of the model's size.
+    """
+    import torch
+    import torch.nn.functional as F
+
+    torch.set_num_threads(threads)
+    rows, cols = 4096, 1024  # 16 MB each
+    count = max(1, round(working_set_bytes / (4 * rows * cols)))
+    g = torch.Generator().manual_seed(0)
+    mats = [torch.randn(rows, cols, generator=g) for _ in range(count)]
+    x = torch.randn(1, cols, generator=g)
+
+    def sweep() -> None:
+        for m in mats:
+            F.linear(x, m)
+
+    t = time_calls(sweep, warmup=2, min_runs=runs, min_seconds=0.0, max_seconds=10.0)
+    return count * 4 * rows * cols / t.median / 1e9
+
+
 def _peak_rss_mb() -> float:
     import resource
 
@@ -220,7 +255,8 @@ def counts(name: str, cfg: Any) -> dict[str, Any]:
     """Parameter counts, MACs, GFLOP and data fraction of one config (no model is built)."""
     if cfg is None:  # classical VO: no learned parameters, reads every pixel
         return {"config": name, "model": CLASSICAL, "params": 0, "params_total": 0,
-                "macs_per_pair": None, "gflop_per_pair": None, "data_fraction": 1.0}
+                "macs_per_pair": None, "gflop_per_pair": None, "weight_mb_per_pair": None,
+                "data_fraction": 1.0}
     if cfg.model == "deepvo":
         from .baselines.deepvo import deepvo_macs, deepvo_param_count
 
@@ -233,8 +269,10 @@ def counts(name: str, cfg: Any) -> dict[str, Any]:
         row = dict(param_counts(cfg))
         macs = macs_per_pair(cfg)
         row["data_fraction"] = data_fraction(cfg)
+    from .model.cost import weight_bytes_per_pair
+
     return {"config": name, "model": cfg.model, **row, "macs_per_pair": macs,
-            "gflop_per_pair": 2 * macs / 1e9}
+            "gflop_per_pair": 2 * macs / 1e9, "weight_mb_per_pair": weight_bytes_per_pair(cfg) / 1e6}
 
 
 # ---------------------------------------------------------------------- training
@@ -349,6 +387,7 @@ def bench_row(name: str, engine: str, options: BenchOptions) -> dict[str, Any]:
     cfg = resolve_config(name, options.overrides)
     row: dict[str, Any] = {**counts(name, cfg), "engine": engine, "threads": threads}
     row["matmul_gflops"] = matmul_gflops(threads)
+    row["matvec_gb_s"] = matvec_gb_s(threads, min(4 * row["params_total"], 1e9))
     batches = BASELINE_BATCHES.get(cfg.model, {})
     tp_batch = batches.get("throughput", options.throughput_batch)
     train_batch = batches.get("train", options.train_batch)
@@ -374,6 +413,7 @@ def bench_row(name: str, engine: str, options: BenchOptions) -> dict[str, Any]:
                latency_ms_max=1000 * lat.max, latency_runs=lat.runs)
     row["floor_ms"] = row["gflop_per_pair"] / row["matmul_gflops"] * 1000
     row["fraction_of_floor"] = row["floor_ms"] / row["latency_ms"]
+    row["memory_floor_ms"] = row["weight_mb_per_pair"] / 1000 / row["matvec_gb_s"] * 1000
 
     batch = torch.randn(tp_batch, 2, cfg.height, cfg.width, generator=g).contiguous(memory_format=fmt)
     tp = time_calls(lambda: run(batch), warmup=1, min_runs=3, min_seconds=0.0,
@@ -652,7 +692,8 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     lines: list[str] = []
     if models:
         head = ["config", "engine", "params", "GFLOP", "data%", "lat ms", "min-max ms",
-                "floor ms", "floor%", "pairs/s", "train/s", "stream f/s", "RSS MB", "mm GF/s"]
+                "floor ms", "floor%", "MB/pair", "mem floor ms", "pairs/s", "train/s", "stream f/s",
+                "RSS MB", "mm GF/s", "mv GB/s"]
         table = [head]
         for r in models:
             lat_range = (f"{_num(r.get('latency_ms_min'), '.1f')}-{_num(r.get('latency_ms_max'), '.1f')}"
@@ -669,9 +710,11 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
                 _num(r.get("gflop_per_pair"), ".3f"),
                 _num(100 * r["data_fraction"] if r.get("data_fraction") is not None else None, ".1f"),
                 _num(r.get("latency_ms"), ".2f"), lat_range, _num(r.get("floor_ms"), ".2f"),
-                _num(100 * frac if frac is not None else None, ".0f"), pairs, train,
+                _num(100 * frac if frac is not None else None, ".0f"),
+                _num(r.get("weight_mb_per_pair"), ".1f"), _num(r.get("memory_floor_ms"), ".2f"),
+                pairs, train,
                 _num(r.get("stream_frames_s"), ".1f"), _num(r.get("peak_rss_mb"), ".0f"),
-                _num(r.get("matmul_gflops"), ".0f"),
+                _num(r.get("matmul_gflops"), ".0f"), _num(r.get("matvec_gb_s"), ".1f"),
             ])
         keep = [i for i in range(len(head)) if i < 2 or any(row[i] != "-" for row in table[1:])]
         table = [[row[i] for i in keep] for row in table]

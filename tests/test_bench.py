@@ -44,6 +44,24 @@ def test_no_timing_json_prints_the_counts(capsys: pytest.CaptureFixture):
     assert 0.9 < row["gflop_per_pair"] < 1.0  # the prototype's 0.96 GFLOP per pair
     assert row["data_fraction"] == pytest.approx(0.0569, abs=5e-5)
     assert "latency_ms" not in row
+    # every glimpse reads the glimpse network's and the core's weights again
+    assert row["weight_mb_per_pair"] > 8 * 4 * row["params"] / 1e6 * 0.5
+
+
+def test_weight_bytes_count_each_call_of_each_layer():
+    from ramvo.model.cost import weight_bytes_by_part, weight_bytes_per_pair
+
+    cfg = get_config("ppo-1024")
+    parts = weight_bytes_by_part(cfg)
+    h, t = cfg.hidden, cfg.glimpses
+    # two LSTM cells (inputs g of 512 and H), each read once per glimpse: 4H(in+H) weights, 8H biases
+    lstm = [4 * h * (n_in + h) + 8 * h for n_in in (512, h)]
+    assert parts["core"] == t * 4 * sum(lstm)
+    assert weight_bytes_per_pair(cfg) == sum(parts.values()) - parts["baseliner"]
+    deepvo = get_config("deepvo")
+    from ramvo.baselines.deepvo import deepvo_param_count
+
+    assert weight_bytes_per_pair(deepvo) == 4 * deepvo_param_count(deepvo)
 
 
 def test_no_timing_works_for_every_preset_and_the_baselines(capsys: pytest.CaptureFixture):
@@ -110,6 +128,10 @@ def test_matmul_gflops_is_positive():
     assert bench.matmul_gflops(1, n=256, runs=2) > 0
 
 
+def test_matvec_bandwidth_is_positive():
+    assert bench.matvec_gb_s(1, 1e6, runs=2) > 0
+
+
 # ---- measured rows -------------------------------------------------------------------
 
 @pytest.mark.parametrize("engine", ["torch", "onnx"])
@@ -125,6 +147,7 @@ def test_bench_row_measures_everything(engine: str):
     assert row["latency_runs"] >= 3 and row["throughput_batch"] == 2
     assert row["floor_ms"] == pytest.approx(row["gflop_per_pair"] / row["matmul_gflops"] * 1000)
     assert row["fraction_of_floor"] == pytest.approx(row["floor_ms"] / row["latency_ms"])
+    assert row["memory_floor_ms"] == pytest.approx(row["weight_mb_per_pair"] / row["matvec_gb_s"])
     if engine == "torch":
         assert row["train_samples_s"] > 0 and row["train_batch"] == 2
     else:

@@ -1,4 +1,4 @@
-"""Model cost: parameter counts, multiply-accumulates per image pair, data fraction.
+"""Model cost: parameter counts, multiply-accumulates and weight bytes per image pair, data fraction.
 
 Counts are measured on a model built on the ``meta`` device (no memory, no
 arithmetic), so they are instant even for H = 1024 and always agree with the
@@ -38,26 +38,22 @@ def param_counts(cfg: RamvoConfig) -> dict[str, int]:
     return {"params": model.paper_param_count(), "params_total": model.total_param_count()}
 
 
-def macs_by_part(cfg: RamvoConfig) -> dict[str, int]:
-    """Multiply-accumulates of one deterministic forward of one pair, per part.
-
-    Convolutions, linear layers and LSTM cells (their two matrix products) are
-    counted, for every glimpse; pooling, normalisation and element-wise
-    operations are not. The locator runs T-1 times, the baseliner too (it is
-    needed for training only).
-    """
+def _traced(cfg: RamvoConfig) -> tuple[dict[str, int], dict[str, int]]:
+    """Multiply-accumulates and weight bytes of one deterministic forward of one pair, per part."""
     model = _meta_model(cfg)
-    counts = dict.fromkeys(PARTS, 0)
+    macs = dict.fromkeys(PARTS, 0)
+    weights = dict.fromkeys(PARTS, 0)
 
     def hook_for(part: str):
         def hook(module: nn.Module, inputs: tuple, output) -> None:
             if isinstance(module, nn.Conv2d):
                 k = module.kernel_size[0] * module.kernel_size[1]
-                counts[part] += output[0].numel() * (module.in_channels // module.groups) * k
+                macs[part] += output[0].numel() * (module.in_channels // module.groups) * k
             elif isinstance(module, nn.Linear):
-                counts[part] += output[0].numel() * module.in_features
+                macs[part] += output[0].numel() * module.in_features
             elif isinstance(module, nn.LSTMCell):
-                counts[part] += 4 * module.hidden_size * (module.input_size + module.hidden_size)
+                macs[part] += 4 * module.hidden_size * (module.input_size + module.hidden_size)
+            weights[part] += sum(p.numel() * p.element_size() for p in module.parameters(recurse=False))
         return hook
 
     for part in PARTS:
@@ -67,7 +63,42 @@ def macs_by_part(cfg: RamvoConfig) -> dict[str, int]:
     pair = torch.zeros(1, 2, cfg.height, cfg.width, device="meta")
     with torch.no_grad():
         model(pair, deterministic=True)
-    return counts
+    return macs, weights
+
+
+def macs_by_part(cfg: RamvoConfig) -> dict[str, int]:
+    """Multiply-accumulates of one deterministic forward of one pair, per part.
+
+    Convolutions, linear layers and LSTM cells (their two matrix products) are
+    counted, for every glimpse; pooling, normalisation and element-wise
+    operations are not. The locator runs T-1 times, the baseliner too (it is
+    needed for training only).
+    """
+    return _traced(cfg)[0]
+
+
+def weight_bytes_by_part(cfg: RamvoConfig) -> dict[str, int]:
+    """Bytes of parameters read by one deterministic forward of one pair, per part.
+
+    Every call of a convolution, linear layer or LSTM cell reads its weights
+    once: T times per pair for the glimpse network and the core. At batch 1
+    these products are matrix-vector products, so this traffic, not the
+    arithmetic, bounds their speed once the weights outgrow the caches.
+    """
+    return _traced(cfg)[1]
+
+
+def weight_bytes_per_pair(cfg: RamvoConfig) -> int:
+    """Bytes of weights one batch-1 inference reads (the baseliner left out, as in :func:`macs_per_pair`).
+
+    DeepVO reads each of its weights once per pair (one LSTM step).
+    """
+    if cfg.model == "deepvo":
+        from ramvo.baselines.deepvo import deepvo_param_count
+
+        return 4 * deepvo_param_count(cfg, uncertainty=cfg.uncertainty)
+    parts = weight_bytes_by_part(cfg)
+    return sum(v for k, v in parts.items() if k != "baseliner")
 
 
 def macs_per_pair(cfg: RamvoConfig) -> int:
@@ -90,4 +121,5 @@ def data_fraction(cfg: RamvoConfig) -> float:
     return cfg.glimpses * cfg.scales * cfg.patch * cfg.patch / (cfg.height * cfg.width)
 
 
-__all__ = ["param_counts", "macs_by_part", "macs_per_pair", "data_fraction"]
+__all__ = ["param_counts", "macs_by_part", "macs_per_pair", "weight_bytes_by_part", "weight_bytes_per_pair",
+           "data_fraction"]
