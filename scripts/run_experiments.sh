@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The experiment tables of the README: table3, baselines and table2 on the
+# The experiment tables of the README: table3, baselines, table2 and uncertainty on the
 # shared real KITTI subset (train 00, 02, 05 / test 07) and on a synthetic
 # dataset (train 00, 01 / test 02, 300 frames each), 3 seeds, on the CPU.
 #
@@ -31,11 +31,12 @@ fi
 for data in ${DATASETS:-kitti-subset synthetic}; do
     root=$KITTI; epochs=$KITTI_EPOCHS
     [ "$data" = synthetic ] && root=$SYNTH && epochs=$SYNTH_EPOCHS
-    for preset in table3 baselines table2; do
+    for preset in table3 baselines table2 uncertainty; do
         extra=(); [ "$preset" = table2 ] && extra=(--set hidden=256)
         dir=$OUT/$data/$preset
-        if [ "$preset" = baselines ] && [ ! -e "$dir/runs" ]; then
-            # the runs of table3 (folders named by config hash): PPO 256 is trained once for both
+        if [ "$preset" != table3 ] && [ "$preset" != table2 ] && [ ! -e "$dir/runs" ]; then
+            # the runs of table3 (folders named by config hash): PPO 256 and DeepVO-small are
+            # trained once for table3, the baselines and uncertainty
             mkdir -p "$dir" && ln -s ../table3/runs "$dir/runs"
         fi
         echo "== $data $preset -> $dir ($(date -u +%H:%M:%S))"
