@@ -36,7 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
                    help="only these configs of the preset (default: all), e.g. to run a table in parts")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
-    p.add_argument("--cache", default=None, help="preprocessing cache folder (default: ~/.cache/ramvo)")
+    p.add_argument("--cache", default=None, help="preprocessing cache folder "
+                   "(default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
     p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 

@@ -17,7 +17,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init-from", default=None, metavar="CKPT",
                    help="start from the weights of another checkpoint (fine-tuning)")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
-    p.add_argument("--cache", default=None, help="preprocessing cache folder (default: ~/.cache/ramvo)")
+    p.add_argument("--cache", default=None, help="preprocessing cache folder "
+                   "(default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
     p.add_argument("--deterministic", action="store_true",
                    help="deterministic algorithms and no loader workers (bit-identical resume)")
     p.add_argument("--detect-anomaly", action="store_true", help="torch autograd anomaly detection")

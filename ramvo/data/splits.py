@@ -1,7 +1,7 @@
 """Named train/validation/test splits of sequences.
 
 * ``paper``: the split of the paper (train 00, 02, 04, 05, 06, 08, 09; validation
-  10; test 03, 07): 18,990 training frames of full KITTI.
+  10; test 03, 07): 18,990 training pairs (18,997 frames) of full KITTI.
 * ``shared-subset``: the short excerpt of KITTI shipped with the project
   (train 00, 02, 05; validation and test 07).
 * ``synthetic``: derived from the folder: every sequence but the
