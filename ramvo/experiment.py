@@ -67,6 +67,10 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("rpe_rot", "RPE", "deg"),
 )
 METRIC_KEYS = tuple(k for k, _, _ in METRICS)
+#: Calibration of a predicted uncertainty (ESP-VO): percent of the frame-to-frame pose
+#: components whose error is within 1 and 2 predicted standard deviations (None for other models).
+UNCERTAINTY_KEYS = ("sigma1", "sigma2")
+ALL_KEYS = (*METRIC_KEYS, *UNCERTAINTY_KEYS)
 SETS = ("train", "test")
 
 #: Row names of the paper's tables (Tables II, III and V).
@@ -248,7 +252,11 @@ class _Evaluator:
         self.data: dict[str, Any] = dict(cached) if cached.get("key") == self.key else {"key": self.key}
         self.data.setdefault("sequences", {})
 
-    def evaluate(self, names: Sequence[str], predict: Callable[[str], np.ndarray]) -> dict[str, dict[str, Any]]:
+    def evaluate(self, names: Sequence[str],
+                 predict: Callable[[str], np.ndarray | tuple[np.ndarray, dict[str, Any]]]
+                 ) -> dict[str, dict[str, Any]]:
+        """Metrics of each sequence; ``predict(name)`` returns its poses, or the poses and
+        extra metrics of the sequence (a dict merged into its results)."""
         from .trajectory import write_kitti
 
         results: dict[str, dict[str, Any]] = {}
@@ -258,9 +266,10 @@ class _Evaluator:
             if cached is not None and pred_file.exists():
                 results[name] = cached
                 continue
-            poses = predict(name)
+            predicted = predict(name)
+            poses, extra = predicted if isinstance(predicted, tuple) else (predicted, {})
             write_kitti(pred_file, poses)
-            results[name] = _sequence_metrics(self.gt[name], poses)
+            results[name] = {**_sequence_metrics(self.gt[name], poses), **extra}
             self.data["sequences"][name] = results[name]
             self.save()
         return results
@@ -363,14 +372,18 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
     if not last.exists():
         raise ExperimentError(f"run {run.folder} finished without a final checkpoint ({last}); "
                               "delete the folder to train it again")
-    ev = _Evaluator(run.folder, {"config_hash": run.config.config_hash(), "checkpoint": _stamp(last)}, gt)
+    key: dict[str, Any] = {"config_hash": run.config.config_hash(), "checkpoint": _stamp(last)}
+    if run.config.uncertainty:
+        key["calibration"] = list(UNCERTAINTY_KEYS)  # results of older versions lack them
+    ev = _Evaluator(run.folder, key, gt)
     odometry: list[Any] = []
 
-    def predict(name: str) -> np.ndarray:
+    def predict(name: str) -> np.ndarray | tuple[np.ndarray, dict[str, Any]]:
         from .data.cache import build_cache
         from .data.dataset import PairDataset
         from .data.targets import integrate_targets
-        from .predict import Odometry, predict_dataset
+        from .metrics import sigma_coverage
+        from .predict import Odometry, predict_dataset, predict_dataset_sigma
         from .train.trainer import resolve_device
 
         if not odometry:
@@ -378,8 +391,15 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
         vo = odometry[0]
         seq = build_cache(opts.data, name, cache_dir=opts.cache_dir, settings=vo.settings, progress=False)
         dataset = PairDataset([seq], vo.image_stats, vo.target_stats)
-        vectors, _ = predict_dataset(vo.model, dataset, vo.target_stats, vo.device, batch_size=16)
-        return integrate_targets(vectors)
+        if not run.config.uncertainty:
+            vectors, _ = predict_dataset(vo.model, dataset, vo.target_stats, vo.device, batch_size=16)
+            return integrate_targets(vectors)
+        vectors, sigma, truth = predict_dataset_sigma(vo.model, dataset, vo.target_stats, vo.device,
+                                                      batch_size=16)
+        extra = ({} if truth is None else
+                 {"sigma1": sigma_coverage(vectors, sigma, truth, 1.0),
+                  "sigma2": sigma_coverage(vectors, sigma, truth, 2.0)})
+        return integrate_targets(vectors), extra
 
     results = ev.evaluate(names, predict)
     ev.save(last=_stamp(last), epochs_done=run.config.epochs)
@@ -521,7 +541,7 @@ def _per_sequence(key: str, seed: int | None, sets: Mapping[str, list[str]],
             for s in SETS for name in sets[s]]
 
 
-CSV_FIELDS = ("preset", "config", "label", "kind", "seed", "set", "sequences", "n_sequences", *METRIC_KEYS,
+CSV_FIELDS = ("preset", "config", "label", "kind", "seed", "set", "sequences", "n_sequences", *ALL_KEYS,
               "n_t_rel", "params", "data_fraction", "gt_scale", "epochs", "config_hash", "run")
 
 
@@ -547,8 +567,8 @@ def _rows(preset: ExperimentPreset, per_sequence: list[dict[str, Any]], configs:
             "sequences": " ".join(r["sequence"] for r in items),
             "n_sequences": len(items),
         }
-        for m in METRIC_KEYS:
-            row[m] = _mean([r[m] for r in items])
+        for m in ALL_KEYS:
+            row[m] = _mean([r.get(m) for r in items])
         row["n_t_rel"] = sum(r["t_rel"] is not None for r in items)
         row.update(params=params, data_fraction=fraction, gt_scale=key == "classical",
                    epochs=cfg.epochs if cfg is not None else None,
@@ -574,7 +594,7 @@ def _summary(preset: ExperimentPreset, rows: list[dict[str, Any]]) -> list[dict[
             "gt_scale": mine[0]["gt_scale"], "n_seeds": len({r["seed"] for r in mine}),
         }
         for s in SETS:
-            for m in METRIC_KEYS:
+            for m in ALL_KEYS:
                 vals = [r[m] for r in mine if r["set"] == s and r[m] is not None]
                 entry[f"{s}_{m}"] = float(np.mean(vals)) if vals else None
                 entry[f"{s}_{m}_std"] = _std(vals)
@@ -595,7 +615,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 #: Config fields that the rows of the tables are named after.
 ROW_DEFINING = ("model", "hidden", "glimpses", "patch", "scales", "policy", "first_location", "rl")
 
-_DIGITS = {"t_rel": 3, "r_rel": 3, "ate": 3, "rpe_trans": 4, "rpe_rot": 4}
+_DIGITS = {"t_rel": 3, "r_rel": 3, "ate": 3, "rpe_trans": 4, "rpe_rot": 4, "sigma1": 1, "sigma2": 1}
 
 
 def _params(n: int | None) -> str:
@@ -670,6 +690,18 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
     header = ["Configuration"] + [f"{s.capitalize()} {h} [{u}]" for s in SETS for k, h, u in METRICS
                                   if k in ("rpe_trans", "rpe_rot")]
     lines += _table(header, _metric_rows(summary, rpe, lambda e: [str(e["label"])]))
+
+    calibrated = [e for e in summary if any(e.get(f"{s}_{m}") is not None for s in SETS for m in UNCERTAINTY_KEYS)]
+    if calibrated:
+        from .metrics import GAUSSIAN_COVERAGE
+
+        lines += ["", "Predicted uncertainty: percent of the frame-to-frame pose components (3 angles, "
+                  "3 translations) whose error is within 1 and 2 predicted standard deviations "
+                  f"(a calibrated Gaussian: {GAUSSIAN_COVERAGE[1]:.1f} % and {GAUSSIAN_COVERAGE[2]:.1f} %; "
+                  "less is over-confident):", ""]
+        cov = [(f"{s}_{m}", m) for s in SETS for m in UNCERTAINTY_KEYS]
+        header = ["Configuration"] + [f"{s.capitalize()} within {m[-1]}σ [%]" for s in SETS for m in UNCERTAINTY_KEYS]
+        lines += _table(header, [[str(e["label"])] + [_cell(e, c, m, False) for c, m in cov] for e in calibrated])
 
     if len(split["test"]) > 1:
         test_lines = _per_test_sequence(summary, per_sequence, split["test"])

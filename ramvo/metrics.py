@@ -48,6 +48,8 @@ __all__ = [
     "rpe",
     "evaluate",
     "summarize",
+    "sigma_coverage",
+    "GAUSSIAN_COVERAGE",
 ]
 
 KITTI_LENGTHS: tuple[float, ...] = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
@@ -453,3 +455,24 @@ def summarize(results: Sequence[EvaluationResult]) -> dict[str, Any]:
         if key == "t_rel":
             out["n_pairs_with_segments"] = len(vals)
     return out
+
+
+GAUSSIAN_COVERAGE: dict[int, float] = {k: 100.0 * math.erf(k / math.sqrt(2.0)) for k in (1, 2)}
+"""Percent of a Gaussian's samples within 1 and 2 standard deviations of its mean."""
+
+
+def sigma_coverage(pred: np.ndarray, sigma: np.ndarray, target: np.ndarray, k: float = 1.0) -> float:
+    """Percent of the pose components whose error is within ``k`` predicted standard deviations.
+
+    ``pred``, ``sigma``, ``target`` ``[M, 6]`` (relative pose vectors of M
+    frame pairs and the predicted std of each component, in the same units).
+    A calibrated Gaussian uncertainty gives :data:`GAUSSIAN_COVERAGE` (68.3 %
+    at k = 1, 95.4 % at k = 2); less means over-confident, more under-confident.
+    """
+    pred, sigma, target = (np.asarray(a, dtype=np.float64) for a in (pred, sigma, target))
+    if not (pred.shape == sigma.shape == target.shape) or pred.ndim != 2 or pred.shape[0] == 0:
+        raise ValueError(f"pred, sigma and target must be the same [M, 6] shape, got "
+                         f"{pred.shape}, {sigma.shape}, {target.shape}")
+    if np.any(~np.isfinite(sigma)) or np.any(sigma <= 0):
+        raise ValueError("sigma must be finite and positive")
+    return float(100.0 * np.mean(np.abs(pred - target) <= k * sigma))

@@ -98,6 +98,39 @@ def predict_dataset(
     return target_stats.denormalize(pred), loss
 
 
+def predict_dataset_sigma(
+    model: torch.nn.Module,
+    dataset: Any,
+    target_stats: TargetStats,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Like :func:`predict_dataset` for a model with an uncertainty head (ESP-VO's ``forward_uncertain``).
+
+    Returns the denormalised relative vectors ``[M, 6]``, their predicted
+    standard deviations ``[M, 6]`` in the same units (the head predicts the
+    log-variance of the normalised targets), and the denormalised targets
+    ``[M, 6]`` (None if the dataset has none), all float64.
+    """
+    from torch.utils.data import DataLoader
+
+    if not hasattr(model, "forward_uncertain"):
+        raise ValueError(f"{type(model).__name__} has no uncertainty head")
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
+    poses, log_vars, targets = [], [], []
+    has_targets = getattr(dataset, "has_targets", True)
+    with torch.inference_mode():
+        for pair, target in loader:
+            out, log_var = model.forward_uncertain(pair.to(device))
+            poses.append(out.pose.double().cpu())
+            log_vars.append(log_var.double().cpu())
+            if has_targets:
+                targets.append(target.double())
+    sigma = np.exp(0.5 * torch.cat(log_vars).numpy()) * target_stats.std
+    truth = target_stats.denormalize(torch.cat(targets).numpy()) if targets else None
+    return target_stats.denormalize(torch.cat(poses).numpy()), sigma, truth
+
+
 class Odometry:
     """A trained RAM-VO model ready to turn frames into poses."""
 

@@ -77,6 +77,21 @@ def test_preset_writes_results_and_reuses_runs(name, experiments, tiny_data, cac
     assert again.rows == res.rows
 
 
+def test_uncertainty_preset_reports_the_calibration_of_espvo_only(experiments):
+    _, res = experiments["uncertainty"]
+    by_config = {r["config"]: r for r in res.rows if r["set"] == "test"}
+    espvo, deepvo = by_config["espvo-small"], by_config["deepvo-small"]
+    assert 0.0 <= espvo["sigma1"] <= espvo["sigma2"] <= 100.0
+    assert deepvo["sigma1"] is None and deepvo["sigma2"] is None
+    md = res.markdown
+    assert "within 1 and 2 predicted standard deviations" in md
+    assert "| ESP-VO (small) |" in md.split("Predicted uncertainty")[1]
+    assert "| DeepVO (small) |" not in md.split("Predicted uncertainty")[1].split("Notes:")[0]
+    # the tables without an uncertainty model have no calibration table
+    _, table3 = experiments["table3"]
+    assert "Predicted uncertainty" not in table3.markdown and table3.rows[0]["sigma1"] is None
+
+
 def test_each_seed_and_epoch_count_is_its_own_run(tiny_data, tmp_path):
     from ramvo.experiment import _plan_runs
 

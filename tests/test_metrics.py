@@ -319,3 +319,20 @@ def test_ate_rpe_equal_evo(name: str) -> None:
     assert res.rpe.trans_mean == pytest.approx(mt.get_statistic(stat.mean), abs=1e-6)
     assert res.rpe.rot_rmse == pytest.approx(mr.get_statistic(stat.rmse), abs=1e-6)
     assert res.rpe.rot_mean == pytest.approx(mr.get_statistic(stat.mean), abs=1e-6)
+
+
+def test_sigma_coverage_of_a_calibrated_and_an_overconfident_gaussian() -> None:
+    from ramvo.metrics import GAUSSIAN_COVERAGE, sigma_coverage
+
+    rng = np.random.default_rng(0)
+    target = rng.normal(size=(20000, 6))
+    sigma = np.tile([0.01, 0.02, 0.01, 0.1, 0.05, 0.5], (20000, 1))
+    pred = target + rng.normal(size=target.shape) * sigma  # errors drawn from the predicted Gaussian
+    assert sigma_coverage(pred, sigma, target, 1.0) == pytest.approx(GAUSSIAN_COVERAGE[1], abs=0.8)
+    assert sigma_coverage(pred, sigma, target, 2.0) == pytest.approx(GAUSSIAN_COVERAGE[2], abs=0.5)
+    assert sigma_coverage(pred, sigma / 4, target, 1.0) < 30  # a quarter of the std: over-confident
+    assert sigma_coverage(target, sigma, target) == 100.0
+    with pytest.raises(ValueError, match="same"):
+        sigma_coverage(pred[:, :3], sigma, target)
+    with pytest.raises(ValueError, match="positive"):
+        sigma_coverage(pred, -sigma, target)
