@@ -64,11 +64,15 @@ class Prediction:
     poses: ``[N, 4, 4]`` absolute camera-to-world poses, ``poses[0] = I``.
     relative: ``[N-1, 6]`` (roll, pitch, yaw, x, y, z) between consecutive frames.
     locations: ``[N-1, T, 2]`` glimpse locations in [-1, 1] (x, y), or None.
+    sigma: ``[N-1, 6]`` predicted standard deviation of each component of
+    ``relative`` (same units), from a model with an uncertainty head (ESP-VO,
+    ``uncertainty=true``); None for the others.
     """
 
     poses: np.ndarray
     relative: np.ndarray
     locations: np.ndarray | None
+    sigma: np.ndarray | None = None
 
 
 @torch.no_grad()
@@ -204,13 +208,25 @@ class Odometry:
             )
         return normalize(preprocess(gray, self.settings), self.image_stats)
 
+    @property
+    def has_uncertainty(self) -> bool:
+        """Whether the model predicts the variance of its poses (ESP-VO's head)."""
+        return getattr(self.model, "log_var_head", None) is not None
+
     @torch.no_grad()
-    def _run(self, pairs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def _run(self, pairs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Relative vectors ``[B, 6]``, glimpse locations ``[B, T, 2]`` (or None) and
+        predicted stds ``[B, 6]`` (or None) of a batch of preprocessed pairs."""
         batch = torch.from_numpy(np.stack(pairs)).to(self.device)
-        out = self.model(batch, deterministic=True)
+        sigma = None
+        if self.has_uncertainty:
+            out, log_var = self.model.forward_uncertain(batch)
+            sigma = np.exp(0.5 * log_var.double().cpu().numpy()) * self.target_stats.std
+        else:
+            out = self.model(batch, deterministic=True)
         vec = self.target_stats.denormalize(out.pose.double().cpu().numpy())
         loc = out.locations.cpu().numpy() if getattr(out, "locations", None) is not None else None
-        return vec, loc
+        return vec, loc, sigma
 
     def reset(self) -> None:
         """Forget the streaming state (previous frame and current pose)."""
@@ -235,6 +251,7 @@ class Odometry:
         self.reset()
         vectors: list[np.ndarray] = []
         locations: list[np.ndarray] = []
+        sigmas: list[np.ndarray] = []
         pending: list[np.ndarray] = []
         prev: np.ndarray | None = None
         n = 0
@@ -247,31 +264,36 @@ class Odometry:
                     pending.append(np.stack([prev, cur]))
                 prev = cur
                 if len(pending) == batch_size:
-                    v, l = self._run(pending)
-                    vectors.append(v)
-                    if l is not None:
-                        locations.append(l)
+                    self._collect(self._run(pending), vectors, locations, sigmas)
                     pending = []
                 bar.update(1)
             if pending:
-                v, l = self._run(pending)
-                vectors.append(v)
-                if l is not None:
-                    locations.append(l)
+                self._collect(self._run(pending), vectors, locations, sigmas)
         if n < 2:
             raise PredictError(f"need at least 2 frames to estimate motion, got {n}")
         rel = np.concatenate(vectors)
         poses = integrate(vector_to_pose(rel))
         locs = np.concatenate(locations) if locations else None
+        sigma = np.concatenate(sigmas) if sigmas else None
         self.reset()
-        return Prediction(poses, rel, locs)
+        return Prediction(poses, rel, locs, sigma)
+
+    @staticmethod
+    def _collect(out: tuple[np.ndarray, np.ndarray | None, np.ndarray | None], vectors: list[np.ndarray],
+                 locations: list[np.ndarray], sigmas: list[np.ndarray]) -> None:
+        vec, loc, sigma = out
+        vectors.append(vec)
+        if loc is not None:
+            locations.append(loc)
+        if sigma is not None:
+            sigmas.append(sigma)
 
     def step(self, frame: np.ndarray | str | os.PathLike[str]) -> np.ndarray:
         """Feed one frame; return the current absolute pose ``[4, 4]`` (identity for the first)."""
         cur = self._prepare(frame, self._count)
         self._count += 1
         if self._prev is not None:
-            vec, _ = self._run([np.stack([self._prev, cur])])
+            vec, _, _ = self._run([np.stack([self._prev, cur])])
             self._pose = self._pose @ vector_to_pose(vec[0])
         self._prev = cur
         return self._pose.copy()

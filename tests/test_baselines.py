@@ -365,3 +365,41 @@ def test_arrays_resized_frames_and_convenience(seq07):
     assert np.allclose(np.linalg.norm(relative_poses(unit)[:, :3, 3], axis=1), 1.0)
     with pytest.raises(DataError, match="step lengths"):
         vo.predict(seq.frames[:n], scale[:-1])
+
+
+def test_espvo_predicts_its_uncertainty_through_the_api_and_the_cli(tiny_data, cache_dir, tmp_path, capsys):
+    """Odometry returns ESP-VO's predicted std per pair; `ramvo predict --sigma-out` writes it."""
+    from ramvo.cli import main
+    from ramvo.data.kitti import read_image_folder
+    from ramvo.predict import Odometry
+    from ramvo.train.trainer import TrainOptions, train
+
+    def trained(cfg: RamvoConfig, out: Path) -> Path:
+        res = train(cfg, TrainOptions(data=tiny_data, split="synthetic", out=out, epochs=1, cache_dir=cache_dir,
+                                      progress=False, max_batches_per_epoch=1))
+        return res.last_checkpoint
+
+    espvo = trained(deepvo_config(uncertainty=True, batch_size=2, num_workers=0, epochs=1), tmp_path / "espvo")
+    frames = read_image_folder(tiny_data / "sequences" / "02" / "image_0")
+    vo = Odometry.from_checkpoint(espvo)
+    pred = vo.predict(frames)
+    assert vo.has_uncertainty and pred.sigma is not None
+    assert pred.sigma.shape == (len(frames) - 1, 6) and np.all(pred.sigma > 0)
+    # the head was trained 1 step from log-variance 0: about the training targets' std
+    np.testing.assert_allclose(pred.sigma[0], vo.target_stats.std, rtol=0.2)
+
+    out, sig = tmp_path / "02.txt", tmp_path / "02-sigma.csv"
+    args = ["predict", "--checkpoint", str(espvo), "--images", str(tiny_data / "sequences" / "02" / "image_0"),
+            "--out", str(out), "--no-progress"]
+    assert main([*args, "--sigma-out", str(sig)]) == 0
+    lines = sig.read_text().splitlines()
+    assert lines[0] == "pair,roll,pitch,yaw,x,y,z" and len(lines) == len(frames)
+    np.testing.assert_allclose([float(v) for v in lines[1].split(",")[1:]], pred.sigma[0], rtol=1e-4)
+
+    deepvo = trained(deepvo_config(batch_size=2, num_workers=0, epochs=1), tmp_path / "deepvo")
+    assert Odometry.from_checkpoint(deepvo).predict(frames).sigma is None
+    capsys.readouterr()
+    sig2 = tmp_path / "none.csv"
+    args[2] = str(deepvo)
+    assert main([*args, "--sigma-out", str(sig2)]) == 1
+    assert "predicts no uncertainty" in capsys.readouterr().err and not sig2.exists()

@@ -15,6 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=["kitti", "tum"], default="kitti")
     p.add_argument("--glimpses-out", default=None, metavar="FILE",
                    help="also write the glimpse locations (CSV: pair, glimpse, x, y, px, py)")
+    p.add_argument("--sigma-out", default=None, metavar="FILE",
+                   help="also write the predicted standard deviation of each frame-to-frame pose "
+                        "component (CSV; models with an uncertainty head, e.g. espvo-small)")
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--engine", choices=["torch", "onnx"], default="torch")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
@@ -28,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = check_output_path(args.out, "trajectory")
     gl = check_output_path(args.glimpses_out, "glimpse file") if args.glimpses_out else None
+    sig = check_output_path(args.sigma_out, "uncertainty file") if args.sigma_out else None
     if args.batch_size < 1:
         from ramvo.errors import PredictError
 
@@ -54,6 +58,12 @@ def run(args: argparse.Namespace) -> int:
         vo = OnnxOdometry.from_checkpoint(args.checkpoint)
     else:
         vo = Odometry.from_checkpoint(args.checkpoint, device=args.device)
+    if sig is not None and not vo.has_uncertainty:
+        from ramvo.errors import PredictError
+
+        why = ("the onnx engine exports the pose only; use --engine torch" if args.engine == "onnx" else
+               "train a config with uncertainty=true (espvo-small)")
+        raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty ({why})")
     if args.images:
         total = len(frames)
         source = frames
@@ -72,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     save_trajectory(out, pred.poses, args.format, timestamps=timestamps)
     if gl is not None and pred.locations is not None:
         write_glimpses(gl, pred.locations, vo.config.height, vo.config.width)
+    if sig is not None and pred.sigma is not None:
+        write_sigma(sig, pred.sigma)
     print(f"{len(pred.poses)} poses written to {out}")
     return 0
 
@@ -105,3 +117,13 @@ def write_glimpses(path, locations, height: int, width: int) -> None:  # type: i
             for t in range(locations.shape[1]):
                 x, y = locations[i, t]
                 fh.write(f"{i},{t},{x:.6f},{y:.6f},{px[i, t, 0]:.1f},{px[i, t, 1]:.1f}\n")
+
+
+def write_sigma(path, sigma) -> None:  # type: ignore[no-untyped-def]
+    """CSV of the predicted standard deviations of each pair's relative pose (radians, metres)."""
+    from ramvo.fileio import atomic_open
+
+    with atomic_open(path) as fh:
+        fh.write("pair,roll,pitch,yaw,x,y,z\n")
+        for i, row in enumerate(sigma):
+            fh.write(f"{i}," + ",".join(f"{v:.6g}" for v in row) + "\n")
