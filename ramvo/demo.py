@@ -76,8 +76,10 @@ def run_demo(
                      cache_dir=out / "cache", progress=progress, device="cpu"),
     )
 
-    log.info("[3/4] predicting held-out sequence %s", test_name)
-    vo = Odometry.from_checkpoint(result.best_checkpoint)
+    # the final weights, not the best validated ones: the trainer validates on the
+    # held-out sequence, so choosing by it would make the figures validation figures
+    log.info("[3/4] predicting held-out sequence %s with the final weights", test_name)
+    vo = Odometry.from_checkpoint(result.last_checkpoint)
     seq = read_sequence(data, test_name)
     pred = vo.predict(seq.frames, batch_size=16, progress=progress, total=len(seq.frames))
     (out / "pred").mkdir(exist_ok=True)
