@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The experiment tables of the README: table3, baselines, table2 and uncertainty on the
-# shared real KITTI subset (train 00, 02, 05 / test 07) and on a synthetic
-# dataset (train 00, 01 / test 02, 300 frames each), 3 seeds, on the CPU.
+# The experiment tables of the README: table3, baselines, table2, uncertainty and
+# reinforce-vs-ppo on the shared real KITTI subset (train 00, 02, 05 / test 07)
+# and on a synthetic dataset (train 00, 01 / test 02, 300 frames each), 3 seeds, on the CPU.
 #
 #   bash scripts/run_experiments.sh [KITTI_EPOCHS] [SYNTH_EPOCHS] [OUT]
 #   DATASETS=synthetic bash scripts/run_experiments.sh ...   # one dataset only
@@ -31,12 +31,13 @@ fi
 for data in ${DATASETS:-kitti-subset synthetic}; do
     root=$KITTI; epochs=$KITTI_EPOCHS
     [ "$data" = synthetic ] && root=$SYNTH && epochs=$SYNTH_EPOCHS
-    for preset in table3 baselines table2 uncertainty; do
+    for preset in table3 baselines table2 uncertainty reinforce-vs-ppo; do
         extra=(); [ "$preset" = table2 ] && extra=(--set hidden=256)
         dir=$OUT/$data/$preset
         if [ "$preset" != table3 ] && [ "$preset" != table2 ] && [ ! -e "$dir/runs" ]; then
-            # the runs of table3 (folders named by config hash): PPO 256 and DeepVO-small are
-            # trained once for table3, the baselines and uncertainty
+            # the runs of table3 (folders named by config hash): PPO 256, PPO 1024 and
+            # DeepVO-small are trained once for table3, the baselines, uncertainty and
+            # reinforce-vs-ppo
             mkdir -p "$dir" && ln -s ../table3/runs "$dir/runs"
         fi
         echo "== $data $preset -> $dir ($(date -u +%H:%M:%S))"
