@@ -75,7 +75,48 @@ class Prediction:
     sigma: np.ndarray | None = None
 
 
+def has_uncertainty_head(model: torch.nn.Module) -> bool:
+    """Whether ``model`` predicts the variance of its poses (ESP-VO's head, ``uncertainty=true``)."""
+    return getattr(model, "log_var_head", None) is not None
+
+
+def _infer(model: torch.nn.Module, batch: torch.Tensor) -> tuple[Any, torch.Tensor | None]:
+    """The deterministic forward of a batch, and the predicted log-variance of the
+    normalised pose ``[B, 6]`` when the model has an uncertainty head (else None)."""
+    if has_uncertainty_head(model):
+        return model.forward_uncertain(batch)
+    return model(batch, deterministic=True), None
+
+
+def _sigma(log_var: torch.Tensor, target_stats: TargetStats) -> np.ndarray:
+    """Predicted standard deviations in the targets' units from the normalised log-variance."""
+    return np.exp(0.5 * log_var.double().cpu().numpy()) * target_stats.std
+
+
 @torch.no_grad()
+def _predict_normalised(
+    model: torch.nn.Module, dataset: Any, device: torch.device | str, batch_size: int
+) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None, float | None]:
+    """Normalised poses ``[M, 6]``, log-variances (or None), targets (or None) and the mean
+    normalised supervised loss (or None) of a :class:`PairDataset`, in order."""
+    from torch.utils.data import DataLoader
+
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
+    has_targets = getattr(dataset, "has_targets", True)
+    poses, log_vars, targets, losses = [], [], [], []
+    for pair, target in loader:
+        out, log_var = _infer(model, pair.to(device))
+        poses.append(out.pose.cpu())
+        if log_var is not None:
+            log_vars.append(log_var.cpu())
+        if has_targets:
+            targets.append(target)
+            losses.append(float(((out.pose.cpu() - target) ** 2).mean()) * len(pair))
+    loss = sum(losses) / len(dataset) if losses else None
+    return (torch.cat(poses), torch.cat(log_vars) if log_vars else None,
+            torch.cat(targets) if targets else None, loss)
+
+
 def predict_dataset(
     model: torch.nn.Module,
     dataset: Any,
@@ -88,18 +129,8 @@ def predict_dataset(
     Returns the denormalised relative vectors ``[M, 6]`` (float64) and the mean
     normalised supervised loss (None if the dataset has no targets).
     """
-    from torch.utils.data import DataLoader
-
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
-    outs, losses = [], []
-    for pair, target in loader:
-        out = model(pair.to(device), deterministic=True)
-        outs.append(out.pose.double().cpu())
-        if getattr(dataset, "has_targets", True):
-            losses.append(float(((out.pose.cpu() - target) ** 2).mean()) * len(pair))
-    pred = torch.cat(outs).numpy()
-    loss = sum(losses) / len(dataset) if losses else None
-    return target_stats.denormalize(pred), loss
+    pose, _, _, loss = _predict_normalised(model, dataset, device, batch_size)
+    return target_stats.denormalize(pose.double().numpy()), loss
 
 
 def predict_dataset_sigma(
@@ -116,23 +147,12 @@ def predict_dataset_sigma(
     log-variance of the normalised targets), and the denormalised targets
     ``[M, 6]`` (None if the dataset has none), all float64.
     """
-    from torch.utils.data import DataLoader
-
-    if not hasattr(model, "forward_uncertain"):
+    if not has_uncertainty_head(model):
         raise ValueError(f"{type(model).__name__} has no uncertainty head")
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
-    poses, log_vars, targets = [], [], []
-    has_targets = getattr(dataset, "has_targets", True)
-    with torch.inference_mode():
-        for pair, target in loader:
-            out, log_var = model.forward_uncertain(pair.to(device))
-            poses.append(out.pose.double().cpu())
-            log_vars.append(log_var.double().cpu())
-            if has_targets:
-                targets.append(target.double())
-    sigma = np.exp(0.5 * torch.cat(log_vars).numpy()) * target_stats.std
-    truth = target_stats.denormalize(torch.cat(targets).numpy()) if targets else None
-    return target_stats.denormalize(torch.cat(poses).numpy()), sigma, truth
+    pose, log_var, target, _ = _predict_normalised(model, dataset, device, batch_size)
+    assert log_var is not None
+    truth = target_stats.denormalize(target.double().numpy()) if target is not None else None
+    return target_stats.denormalize(pose.double().numpy()), _sigma(log_var, target_stats), truth
 
 
 class Odometry:
@@ -211,19 +231,14 @@ class Odometry:
     @property
     def has_uncertainty(self) -> bool:
         """Whether the model predicts the variance of its poses (ESP-VO's head)."""
-        return getattr(self.model, "log_var_head", None) is not None
+        return has_uncertainty_head(self.model)
 
     @torch.no_grad()
     def _run(self, pairs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Relative vectors ``[B, 6]``, glimpse locations ``[B, T, 2]`` (or None) and
         predicted stds ``[B, 6]`` (or None) of a batch of preprocessed pairs."""
-        batch = torch.from_numpy(np.stack(pairs)).to(self.device)
-        sigma = None
-        if self.has_uncertainty:
-            out, log_var = self.model.forward_uncertain(batch)
-            sigma = np.exp(0.5 * log_var.double().cpu().numpy()) * self.target_stats.std
-        else:
-            out = self.model(batch, deterministic=True)
+        out, log_var = _infer(self.model, torch.from_numpy(np.stack(pairs)).to(self.device))
+        sigma = _sigma(log_var, self.target_stats) if log_var is not None else None
         vec = self.target_stats.denormalize(out.pose.double().cpu().numpy())
         loc = out.locations.cpu().numpy() if getattr(out, "locations", None) is not None else None
         return vec, loc, sigma
