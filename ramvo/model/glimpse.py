@@ -50,13 +50,11 @@ def pixels_to_location(px: Any, height: int, width: int) -> Any:
 class GlimpseSensor(nn.Module):
     """Cut ``scales`` square patches of side patch * 2**k around a location, pool all to ``patch``.
 
-    Every glimpse gathers the largest patch straight from the image with one
-    index grid (:meth:`window`: indices clamped into the image, the pixels
-    outside set to zero), and the smaller patches are its central crops
-    (:meth:`pyramid`). The older route, padding the pair once with zeros
-    (:meth:`pad`) and gathering from the padded copy (:meth:`extract`), gives
-    the same patches but writes a padded copy of the whole pair (5 MB at
-    1200 x 360) for every pair.
+    Every glimpse reads the largest patch straight from the image
+    (:meth:`window`: the part inside the image, zeros outside), and the
+    smaller patches are its central crops
+    (:meth:`pyramid`). Nothing pads the pair: a zero-padded copy would write
+    the whole pair again (5 MB at 1200 x 360) for every pair.
     """
 
     def __init__(self, patch: int = 32, scales: int = 3) -> None:
@@ -64,39 +62,48 @@ class GlimpseSensor(nn.Module):
         self.patch = patch
         self.scales = scales
         self.sizes = [patch * 2**k for k in range(scales)]  # [32, 64, 128]
-        self.margin = self.sizes[-1] // 2  # zero padding on every side: 64
+        self.margin = self.sizes[-1] // 2  # from the centre to the largest patch's edge: 64
         # offsets of the largest patch's rows/cols from its centre: [-64 .. 63]
         offsets = torch.arange(self.sizes[-1]) - self.margin
         self.register_buffer("offsets", offsets, persistent=False)
 
-    def pad(self, pair: torch.Tensor) -> torch.Tensor:
-        """``[B, C, H, W]`` -> ``[B, C, H + 2m, W + 2m]`` with m zero pixels on each side."""
-        return F.pad(pair, (self.margin,) * 4)
-
-    def extract(self, padded: torch.Tensor, l: torch.Tensor, height: int, width: int
-                ) -> torch.Tensor:
-        """Patches at ``l [B, 2]`` from a :meth:`pad`-ded pair ``[B, C, H+2m, W+2m]``.
-
-        Returns ``[B, scales, C, patch, patch]``: scale 0 is the full-resolution
-        centre, scale k the 2**k larger neighbourhood average-pooled by 2**k.
-        """
-        B, C, Hp, Wp = padded.shape
-        S = self.sizes[-1]
-        l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
-        centre = location_to_pixels(l, height, width, round=True)  # [B, 2] (col, row)
-        rows = centre[:, 1:2] + self.margin + self.offsets  # [B, S] rows in the padded image
-        cols = centre[:, 0:1] + self.margin + self.offsets  # [B, S]
-        flat = (rows[:, :, None] * Wp + cols[:, None, :]).reshape(B, 1, S * S)  # [B, 1, S*S]
-        big = torch.gather(padded.reshape(B, C, Hp * Wp), 2, flat.expand(B, C, S * S))
-        return self.pyramid(big.reshape(B, C, S, S))  # the largest patch [B, C, 128, 128]
-
     def window(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
         """The largest patch ``[B, C, S, S]`` centred at ``l [B, 2]``, zero outside the image.
 
-        Reads the unpadded pair ``[B, C, H, W]``: the patch's rows and columns
-        are clamped into the image for one gather, and the pixels whose row or
-        column falls outside are then set to zero.
+        Reads the unpadded pair ``[B, C, H, W]``. On the CPU in eager mode each
+        patch is one slice copied into a zeroed buffer (:meth:`window_slices`);
+        while tracing (ONNX export), compiling, or on an accelerator, one gather
+        over the whole batch (:meth:`window_gather`). Both give the same values.
         """
+        if (pair.device.type == "cpu" and not torch.jit.is_tracing()
+                and not torch.jit.is_scripting() and not torch.compiler.is_compiling()):
+            return self.window_slices(pair, l)
+        return self.window_gather(pair, l)
+
+    def window_slices(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+        """:meth:`window` as one rectangular copy per patch (the part inside the image).
+
+        Cheaper than the gather on the CPU (no index grid, no mask: 1.4 against
+        2.7 ms for a batch of 32 patches, ``benchmarks/ab_window.py``), but the centres are read back as
+        Python integers and the loop runs once per batch element.
+        """
+        height, width = pair.shape[-2], pair.shape[-1]
+        S, m = self.sizes[-1], self.margin
+        l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
+        centres = location_to_pixels(l, height, width, round=True).tolist()  # [[col, row], ...]
+        out = pair.new_zeros(pair.shape[0], pair.shape[1], S, S)
+        for b, (col, row) in enumerate(centres):
+            r0, c0 = row - m, col - m  # the patch's top-left pixel, may lie outside the image
+            top, bottom = max(r0, 0), min(r0 + S, height)
+            left, right = max(c0, 0), min(c0 + S, width)
+            if bottom > top and right > left:
+                out[b, :, top - r0:bottom - r0, left - c0:right - c0] = pair[b, :, top:bottom, left:right]
+        return out
+
+    def window_gather(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+        """:meth:`window` as one gather: the patch's rows and columns are clamped
+        into the image, and the pixels whose row or column falls outside are then
+        set to zero. Traceable (the ONNX graph uses it) and batch-parallel."""
         height, width = pair.shape[-2], pair.shape[-1]
         S = self.sizes[-1]
         l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
@@ -263,7 +270,6 @@ class GlimpseNetwork(nn.Module):
         """``pair [B, 2, H, W]``, ``l [B, 2]`` -> ``g [B, 512]`` (patches read from the unpadded pair)."""
         return self.encode(self.sensor(pair, l), l)
 
-    def forward(self, padded: torch.Tensor, l: torch.Tensor, height: int, width: int
-                ) -> torch.Tensor:
-        """``padded [B, 2, H+128, W+128]`` (from ``sensor.pad``), ``l [B, 2]`` -> ``g [B, 512]``."""
-        return self.encode(self.sensor.extract(padded, l, height, width), l)
+    def forward(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+        """The same as :meth:`look`."""
+        return self.look(pair, l)
