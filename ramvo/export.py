@@ -4,7 +4,8 @@ The exported graph is the whole recurrent model in deterministic mode: the
 glimpse loop unrolled (T glimpses), the learned policy taking its mean, the
 first glimpse at the centre. Input ``pair [B, 2, H, W]`` float32 (z-scored
 frames t and t+1, any batch size B); outputs ``pose [B, 6]`` and
-``locations [B, T, 2]``::
+``locations [B, T, 2]``, and for a model with ESP-VO's uncertainty head a third,
+``log_var [B, 6]`` (the log-variance of the normalised pose)::
 
     from ramvo.export import export_onnx, OnnxModel, OnnxOdometry, fast_model
 
@@ -35,7 +36,7 @@ import torch.nn as nn
 
 from .errors import ExportError
 from .fileio import atomic_path, check_output_path
-from .predict import Odometry
+from .predict import Odometry, has_uncertainty_head
 
 if TYPE_CHECKING:  # pragma: no cover
     from .configs import RamvoConfig
@@ -79,13 +80,18 @@ class InferenceOutput(NamedTuple):
 
 class Deterministic(nn.Module):
     """``pair [B, 2, H, W]`` -> ``(pose [B, 6], locations [B, T, 2])`` of ``model`` in
-    deterministic mode: the function that is exported."""
+    deterministic mode, plus ``log_var [B, 6]`` for a model with an uncertainty head:
+    the function that is exported."""
 
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
         self.model = model
+        self.outputs = ["pose", "locations"] + (["log_var"] if has_uncertainty_head(model) else [])
 
-    def forward(self, pair: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, pair: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        if has_uncertainty_head(self.model):
+            out, log_var = self.model.forward_uncertain(pair)
+            return out.pose, out.locations, log_var
         out = self.model(pair, deterministic=True)
         return out.pose, out.locations
 
@@ -142,14 +148,14 @@ def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
             # the tracer warns about Python ints taken from shapes; the batch axis is
             # declared dynamic below and every other shape is fixed by the config
             warnings.simplefilter("ignore")
+            function = Deterministic(model)
             torch.onnx.export(
-                Deterministic(model),
+                function,
                 (example,),
                 f,
                 input_names=["pair"],
-                output_names=["pose", "locations"],
-                dynamic_axes={"pair": {0: "batch"}, "pose": {0: "batch"},
-                              "locations": {0: "batch"}},
+                output_names=function.outputs,
+                dynamic_axes={name: {0: "batch"} for name in ["pair", *function.outputs]},
                 opset_version=OPSET,
                 do_constant_folding=True,
                 dynamo=False,
@@ -205,10 +211,13 @@ def _ort() -> Any:
 
 
 class OnnxModel(nn.Module):
-    """An exported RAM-VO run by onnxruntime (CPU), called like the model in deterministic mode.
+    """An exported RAM-VO (or DeepVO) run by onnxruntime (CPU), called like the model in
+    deterministic mode.
 
     ``engine(pair)`` with ``pair [B, 2, H, W]`` (a tensor or a float32 array)
-    returns :class:`InferenceOutput` tensors. It has no parameters, so
+    returns :class:`InferenceOutput` tensors; a graph exported from a model with
+    ESP-VO's uncertainty head also answers ``engine.forward_uncertain(pair)``,
+    like the model. It has no parameters, so
     ``.to("cpu")`` and ``.eval()`` are no-ops and it can stand in for the model
     inside :class:`ramvo.predict.Odometry`.
 
@@ -237,6 +246,10 @@ class OnnxModel(nn.Module):
             where = "" if isinstance(source, bytes) else f" {source}"
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise ExportError(f"onnxruntime cannot load the ONNX model{where}: {first}") from None
+        outputs = [o.name for o in self.session.get_outputs()]
+        self.log_var_head: str | None = "log_var" if "log_var" in outputs else None
+        """The graph output that holds ESP-VO's log-variance, or None (what
+        :func:`ramvo.predict.has_uncertainty_head` looks for)."""
 
     @classmethod
     def from_model(cls, model: nn.Module, threads: int | None = None) -> "OnnxModel":
@@ -247,11 +260,24 @@ class OnnxModel(nn.Module):
     def forward(self, pair: Any, deterministic: bool = True,
                 generator: torch.Generator | None = None) -> InferenceOutput:
         """``pair [B, 2, H, W]`` -> :class:`InferenceOutput`; only deterministic mode exists."""
-        import numpy as np
-
         if not deterministic:
             raise ExportError("the ONNX model is the deterministic policy only; "
                               "call it with deterministic=True or use the PyTorch model")
+        pose, locations = self._run(pair)[:2]
+        return InferenceOutput(torch.from_numpy(pose), torch.from_numpy(locations))
+
+    def forward_uncertain(self, pair: Any) -> tuple[InferenceOutput, torch.Tensor]:
+        """Like :meth:`forward`, plus ESP-VO's log-variance ``[B, 6]`` of the normalised pose."""
+        if self.log_var_head is None:
+            raise ExportError("this ONNX model has no log_var output; export a model with "
+                              "the uncertainty head (espvo-small)")
+        pose, locations, log_var = self._run(pair)
+        return (InferenceOutput(torch.from_numpy(pose), torch.from_numpy(locations)),
+                torch.from_numpy(log_var))
+
+    def _run(self, pair: Any) -> list[Any]:
+        import numpy as np
+
         cfg = self.cfg
         if isinstance(pair, torch.Tensor):
             pair = pair.detach().to("cpu", torch.float32).numpy()
@@ -259,8 +285,7 @@ class OnnxModel(nn.Module):
         if x.ndim != 4 or x.shape[1:] != (2, cfg.height, cfg.width):
             raise ExportError(f"the ONNX model expects image pairs [B, 2, {cfg.height}, "
                               f"{cfg.width}], got {list(x.shape)}")
-        pose, locations = self.session.run(None, {"pair": x})
-        return InferenceOutput(torch.from_numpy(pose), torch.from_numpy(locations))
+        return self.session.run(None, {"pair": x})
 
 
 class TorchInference(nn.Module):
@@ -308,8 +333,9 @@ def fast_model(model: nn.Module, engine: str = "auto", threads: int | None = Non
 
 def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None = None,
                  batch: int = 2, seed: int = 0) -> float:
-    """Largest absolute difference of ``pose`` and ``locations`` between an engine and the
-    eager ``model`` (deterministic), on ``pair`` or on ``batch`` random pairs."""
+    """Largest absolute difference of ``pose`` and ``locations`` (and of ``log_var`` where
+    both have an uncertainty head) between an engine and the eager ``model``
+    (deterministic), on ``pair`` or on ``batch`` random pairs."""
     cfg = _config_of(model)
     if pair is None:
         g = torch.Generator().manual_seed(seed)
@@ -320,10 +346,12 @@ def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None 
         with torch.inference_mode():
             ref = model(pair, deterministic=True)
             out = engine(pair, deterministic=True)
+            pairs = [(out.pose, ref.pose), (out.locations, ref.locations)]
+            if has_uncertainty_head(model) and has_uncertainty_head(engine):
+                pairs.append((engine.forward_uncertain(pair)[1], model.forward_uncertain(pair)[1]))
     finally:
         model.train(was_training)
-    diffs = [float((a.double() - b.double()).abs().max()) if a.numel() else 0.0
-             for a, b in ((out.pose, ref.pose), (out.locations, ref.locations))]
+    diffs = [float((a.double() - b.double()).abs().max()) if a.numel() else 0.0 for a, b in pairs]
     return max(diffs)
 
 

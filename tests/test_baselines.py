@@ -396,10 +396,25 @@ def test_espvo_predicts_its_uncertainty_through_the_api_and_the_cli(tiny_data, c
     assert lines[0] == "pair,roll,pitch,yaw,x,y,z" and len(lines) == len(frames)
     np.testing.assert_allclose([float(v) for v in lines[1].split(",")[1:]], pred.sigma[0], rtol=1e-4)
 
+    # the ONNX graph carries the log-variance as a third output: same std from onnxruntime
+    from ramvo.export import OnnxOdometry, max_abs_diff
+
+    onnx_vo = OnnxOdometry.from_checkpoint(espvo)
+    assert onnx_vo.has_uncertainty
+    assert max_abs_diff(onnx_vo.model, vo.model) < 1e-4  # pose, locations and log-variance
+    np.testing.assert_allclose(onnx_vo.predict(frames).sigma, pred.sigma, rtol=1e-4)
+    sig_onnx = tmp_path / "02-sigma-onnx.csv"
+    assert main([*args, "--engine", "onnx", "--sigma-out", str(sig_onnx)]) == 0
+    onnx_lines = sig_onnx.read_text().splitlines()
+    assert len(onnx_lines) == len(lines)
+    np.testing.assert_allclose([float(v) for v in onnx_lines[1].split(",")[1:]], pred.sigma[0], rtol=1e-4)
+
     deepvo = trained(deepvo_config(batch_size=2, num_workers=0, epochs=1), tmp_path / "deepvo")
     assert Odometry.from_checkpoint(deepvo).predict(frames).sigma is None
     capsys.readouterr()
     sig2 = tmp_path / "none.csv"
     args[2] = str(deepvo)
     assert main([*args, "--sigma-out", str(sig2)]) == 1
+    assert "predicts no uncertainty" in capsys.readouterr().err and not sig2.exists()
+    assert main([*args, "--engine", "onnx", "--sigma-out", str(sig2)]) == 1
     assert "predicts no uncertainty" in capsys.readouterr().err and not sig2.exists()

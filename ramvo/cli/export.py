@@ -5,7 +5,8 @@
 The graph is the whole recurrent model in deterministic mode (the glimpse loop
 unrolled, the policy's mean, the first glimpse at the centre): input
 ``pair [B, 2, H, W]`` float32 (z-scored frames, any batch size B), outputs
-``pose [B, 6]`` and ``locations [B, T, 2]``. The output folder is checked
+``pose [B, 6]`` and ``locations [B, T, 2]`` (and ``log_var [B, 6]`` for an ESP-VO
+model: the log-variance of the normalised pose). The output folder is checked
 before the export, the file is written atomically, and its outputs are
 compared with PyTorch's before it is kept.
 """
@@ -35,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = vo.config
     export_onnx(vo.model, out, check=not args.no_check)
     size = out.stat().st_size / 1e6
+    glimpses = cfg.glimpses if cfg.model == "ramvo" else 0  # DeepVO looks at no glimpse
+    extra = ", log_var [B, 6]" if vo.has_uncertainty else ""
     print(f"{cfg.name}: wrote {out} ({size:.1f} MB): pair [B, 2, {cfg.height}, {cfg.width}] -> "
-          f"pose [B, 6], locations [B, {cfg.glimpses}, 2]")
+          f"pose [B, 6], locations [B, {glimpses}, 2]{extra}")
     return 0

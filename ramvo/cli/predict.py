@@ -61,9 +61,8 @@ def run(args: argparse.Namespace) -> int:
     if sig is not None and not vo.has_uncertainty:
         from ramvo.errors import PredictError
 
-        why = ("the onnx engine exports the pose only; use --engine torch" if args.engine == "onnx" else
-               "train a config with uncertainty=true (espvo-small)")
-        raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty ({why})")
+        raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty "
+                           "(train a config with uncertainty=true, e.g. espvo-small)")
     if args.images:
         total = len(frames)
         source = frames
