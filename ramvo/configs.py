@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import math
 import typing
 import warnings
 from dataclasses import dataclass
@@ -32,6 +33,9 @@ FIRST_LOCATIONS = ("random", "center")
 RL_ALGORITHMS = ("none", "reinforce", "ppo")
 INITS = ("he", "default")
 PRECISIONS = ("fp32", "bf16")
+UPPER_LIMITS = {"hidden": 65536, "glimpses": 1024, "patch": 1024, "height": 16384, "width": 16384,
+                "batch_size": 1 << 20}
+"""The largest value of each size field (beyond them tensors would not fit any machine)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +166,13 @@ class RamvoConfig:
         for key in ("lr", "rl_lr"):
             if not getattr(self, key) > 0:
                 fail(f"{key}={getattr(self, key)} must be > 0")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                fail(f"{f.name}={value} must be a finite number")
+        for key, most in UPPER_LIMITS.items():
+            if getattr(self, key) > most:
+                fail(f"{key}={getattr(self, key)} is more than this implementation allows ({most})")
         if self.patch % 8:
             fail(f"patch={self.patch} must be a multiple of 8 (the glimpse CNNs stride by 8)")
         if not 1 <= self.scales <= 3:
@@ -197,6 +208,8 @@ class RamvoConfig:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RamvoConfig:
         """Build from a dict (e.g. a checkpoint's); missing keys take the defaults."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"a config must be a mapping of field names to values, got {type(d).__name__}")
         unknown = sorted(set(d) - set(field_names()))
         if unknown:
             raise ConfigError(f"unknown config key(s) {', '.join(unknown)}; "

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .errors import ConfigError
 from .fileio import check_output_dir, read_json, write_json
 
 log = logging.getLogger(__name__)
@@ -55,6 +56,9 @@ def run_demo(
     from .trajectory import write_kitti
 
     t0 = time.monotonic()
+    cfg = get_config("demo", list(overrides))  # a bad --set or --epochs fails before any work
+    if epochs is not None and epochs < 1:
+        raise ConfigError(f"--epochs {epochs} must be at least 1")
     out = check_output_dir(out, "demo folder")
     data = out / "data"
     train_names, test_name = ["00", "01"], "02"
@@ -66,7 +70,6 @@ def run_demo(
         synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
         write_json(data / "demo-synth.json", marker)
 
-    cfg = get_config("demo", list(overrides))
     run = out / f"run-{cfg.config_hash()}-{epochs or cfg.epochs}ep"
     log.info("[2/4] training config %r on sequences %s (%s)", cfg.name, " ".join(train_names), run)
     resume = (run / "checkpoints" / "last.pt").exists()

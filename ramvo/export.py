@@ -355,6 +355,12 @@ def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None 
     return max(diffs)
 
 
+def _cpu_only(device: str | torch.device) -> None:
+    if str(device).split(":")[0] != "cpu":
+        raise ExportError(f"the onnx engine runs on the CPU only, not on {device}; "
+                          "use --engine torch for a GPU")
+
+
 class OnnxOdometry(Odometry):
     """:class:`ramvo.predict.Odometry` on onnxruntime: same preprocessing, same API.
 
@@ -373,12 +379,16 @@ class OnnxOdometry(Odometry):
         device: str | torch.device = "cpu",
         threads: int | None = None,
     ) -> None:
-        if torch.device(device).type != "cpu":
-            raise ExportError(f"the onnx engine runs on the CPU only, not on {device}; "
-                              "use --engine torch for a GPU")
+        _cpu_only(device)
         if not isinstance(model, OnnxModel):
             try:
                 model = OnnxModel.from_model(model.to("cpu"), threads)
             except ImportError as exc:
                 raise ExportError(str(exc)) from None
         super().__init__(model, config, image_stats, target_stats, settings, "cpu")
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu") -> "OnnxOdometry":
+        """:meth:`ramvo.predict.Odometry.from_checkpoint` on onnxruntime (``device`` must be cpu)."""
+        _cpu_only(device)  # before the (slow) load, and before asking for a GPU
+        return super().from_checkpoint(path, device)  # type: ignore[return-value]

@@ -12,7 +12,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Iterable, Iterator, Mapping
 
 from .errors import RamvoError
 
@@ -20,7 +20,9 @@ from .errors import RamvoError
 def check_output_path(path: str | os.PathLike[str], what: str = "output file") -> Path:
     """Fail early (before any work) if ``path`` cannot be written.
 
-    The parent folder must exist and be writable; ``path`` must not be a folder.
+    The parent folder must exist and be writable (a file is created there and
+    removed again: permission bits do not stop root, and some folders, like
+    /proc, refuse new files whatever their bits say); ``path`` must not be a folder.
     """
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
@@ -32,7 +34,43 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output file") -
         raise RamvoError(f"cannot write {what} {p}: folder {parent} does not exist (create it first)")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RamvoError(f"cannot write {what} {p}: folder {parent} is not writable")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".probe", dir=parent)
+    except OSError as exc:
+        raise RamvoError(f"cannot write {what} {p}: folder {parent} takes no new file "
+                         f"({exc.strerror or exc}); choose another folder") from None
+    os.close(fd)
+    os.unlink(probe)
     return p
+
+
+def check_distinct(outputs: Mapping[str, str | os.PathLike[str] | None],
+                   inputs: Mapping[str, str | os.PathLike[str] | Iterable[str | os.PathLike[str]] | None]
+                   ) -> None:
+    """Fail if an output path names one of the inputs or another output.
+
+    ``outputs`` maps each output's description to its path (None: not asked
+    for); ``inputs`` maps each input's description to a path or to the paths
+    of its files (an image folder's frames). Paths are compared resolved, so
+    ``./a.txt`` and ``a.txt`` are the same file.
+    """
+    def key(path: str | os.PathLike[str]) -> Path:
+        return Path(path).expanduser().resolve()
+
+    seen: dict[Path, str] = {}
+    for what, paths in inputs.items():
+        if paths is None:
+            continue
+        for path in [paths] if isinstance(paths, (str, os.PathLike)) else paths:
+            seen.setdefault(key(path), what)
+    for what, path in outputs.items():
+        if path is None:
+            continue
+        other = seen.get(key(path))
+        if other is not None:
+            raise RamvoError(f"{what} {path} is also the {other}; writing it would destroy that file "
+                             "(choose another output path)")
+        seen[key(path)] = what
 
 
 def check_output_dir(path: str | os.PathLike[str], what: str = "output folder", create: bool = True) -> Path:
@@ -83,7 +121,11 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     previous file was kept.
     """
     target = Path(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    except OSError as exc:
+        raise RamvoError(f"could not write {target}: {exc.strerror or exc} (in folder {target.parent}); "
+                         "the previous file (if any) was kept") from None
     try:  # mkstemp makes the file private (0600); give it the mode an ordinary open() would
         os.fchmod(fd, 0o666 & ~_umask())
     except (AttributeError, OSError):  # pragma: no cover - not POSIX

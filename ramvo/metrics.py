@@ -430,7 +430,9 @@ def evaluate(
         logger.debug("truncating to %d poses (gt %d, pred %d)", n, n_gt, n_pred)
         gt, pred = gt[:n], pred[:n]
     if gt.shape[0] < 2:
-        raise MetricsError(f"need at least 2 poses to evaluate, got {gt.shape[0]}")
+        names = " and ".join(n for n in (gt_name, pred_name) if n)
+        raise MetricsError(f"need at least 2 poses to evaluate{f' ({names})' if names else ''}, "
+                           f"got {gt.shape[0]}")
     return EvaluationResult(
         kitti=kitti_odometry_error(gt, pred),
         ate=ate(gt, pred, align=align),

@@ -75,6 +75,17 @@ class Prediction:
     sigma: np.ndarray | None = None
 
 
+def check_device(device: str | torch.device) -> torch.device:
+    """``device`` as a :class:`torch.device`, or a :class:`PredictError` when it cannot run here."""
+    try:
+        d = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise PredictError(f"unknown device {device!r}; use cpu or cuda") from None
+    if d.type == "cuda" and not torch.cuda.is_available():
+        raise PredictError("--device cuda asked but no CUDA GPU is available; use --device cpu")
+    return d
+
+
 def has_uncertainty_head(model: torch.nn.Module) -> bool:
     """Whether ``model`` predicts the variance of its poses (ESP-VO's head, ``uncertainty=true``)."""
     return getattr(model, "log_var_head", None) is not None
@@ -169,6 +180,7 @@ class Odometry:
     ) -> None:
         from .export import fused
 
+        device = check_device(device)
         # an inference copy with the coarse glimpse encoders fused (same outputs, fewer calls)
         self.model = fused(model.to(device)).eval()
         self.config = config
@@ -184,6 +196,7 @@ class Odometry:
         from .model.factory import build_model
         from .train.checkpoint import load_checkpoint
 
+        check_device(device)  # before the (slow) load
         path = resolve_checkpoint(path)
         state = load_checkpoint(path)
         try:

@@ -96,6 +96,8 @@ def _read_text(src: Source) -> tuple[str, str]:
             raise TrajectoryError(
                 f"{name} is a folder, not a trajectory file; give a file such as {path / '00.txt'}"
             )
+        if not path.is_file():  # a device or a pipe (/dev/zero would never end)
+            raise TrajectoryError(f"{name} is not a regular file; give a trajectory text file")
         try:
             data = path.read_bytes()
         except OSError as exc:

@@ -277,6 +277,57 @@ def test_predict_unwritable_out_fails_before_work(bad, tmp_path, where):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("case", ["out-is-checkpoint", "out-is-frame", "two-outputs-one-file", "proc-folder"])
+def test_predict_outputs_that_would_destroy_inputs_or_cannot_be_made(bad, tmp_path, case):
+    """An output path naming an input (or another output), or a folder that takes no new
+    file, is refused before the model is loaded (the code checkpoint's marker tells)."""
+    images = tmp_path / "frames"
+    shutil.copytree(bad["imgs_mixed"], images)
+    ckpt = tmp_path / "code.pt"
+    shutil.copy(bad["ckpt_code"], ckpt)
+    before = {p: p.read_bytes() for p in [ckpt, *images.iterdir()]}
+    extra: list[object] = []
+    if case == "out-is-checkpoint":
+        out, name = ckpt, "checkpoint"
+    elif case == "out-is-frame":
+        out = images / sorted(p.name for p in images.iterdir())[1]
+        name = "input frame"
+    elif case == "two-outputs-one-file":
+        out, name = tmp_path / "traj.txt", "trajectory"
+        extra = ["--glimpses-out", out]
+    else:
+        if not Path("/proc/self").is_dir():
+            pytest.skip("needs Linux /proc")
+        out, name = Path("/proc/ramvo-traj.txt"), "takes no new file"
+    proc = ramvo("predict", "--checkpoint", ckpt, "--images", images, "--out", out, "--no-progress", *extra)
+    last = refused(proc, "predict", str(out))
+    assert name in last
+    assert {p: p.read_bytes() for p in before} == before and not (tmp_path / "traj.txt").exists()
+
+
+@pytest.mark.parametrize("case", ["cuda-without-gpu", "video-is-folder"])
+def test_predict_device_and_video_refused_before_work(bad, tmp_path, case):
+    import torch
+
+    out = tmp_path / "traj.txt"
+    if case == "cuda-without-gpu":
+        if torch.cuda.is_available():
+            pytest.skip("this machine has a GPU")
+        proc = ramvo("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
+                     "--device", "cuda", "--no-progress")
+        assert "no CUDA GPU" in refused(proc, "predict")
+    else:
+        proc = ramvo("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
+        assert "is a folder" in refused(proc, "predict", str(bad["imgs_mixed"]))
+    assert not out.exists()
+
+
+def test_train_resume_with_init_from_is_refused(bad, tmp_path):
+    last = refused(_train(bad, tmp_path / "run", "--resume", "--init-from", bad["ckpt"]), "train", "--init-from")
+    assert "--resume" in last
+    nothing_under(tmp_path / "run")
+
+
 # ---------------------------------------------------------------- synth
 
 
@@ -409,6 +460,12 @@ def test_bench_bad_config(case):
     else:
         last = refused(ramvo("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
         assert "glimpses" in last
+
+
+@needs("bench")
+def test_bench_missing_data_folder():
+    proc = ramvo("bench", "--config", "ppo-256", "--no-timing", "--data", "/nonexistent-kitti")
+    assert "sequences/00/image_0" in refused(proc, "bench", "/nonexistent-kitti")
 
 
 @needs("export")

@@ -72,6 +72,20 @@ def test_unknown_key_lists_valid_keys():
 
 
 @pytest.mark.parametrize("override, expected", [
+    ("lr=inf", "finite"), ("std_init=nan", "std"), ("hidden=99999999999999999999", "more than"),
+    ("patch=100000", "more than"),
+])
+def test_non_finite_and_oversized_values_are_refused(override, expected):
+    with pytest.raises(ConfigError, match=expected):
+        get_config("ppo-256", [override])
+
+
+def test_from_dict_refuses_a_non_mapping():
+    with pytest.raises(ConfigError, match="mapping .* got str"):
+        RamvoConfig.from_dict("ppo-256")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("override, expected", [
     ("hidden=1.5", "integer"), ("lr=fast", "number"), ("flip_augment=maybe", "boolean"),
     ("glimpses=", "integer"),
 ])

@@ -234,6 +234,19 @@ def test_read_image_folder_errors(tmp_path: Path) -> None:
         read_image_folder(tmp_path / "missing")
 
 
+def test_read_image_folder_refuses_broken_links_and_ambiguous_order(tmp_path: Path) -> None:
+    img = np.zeros((4, 4), np.uint8)
+    for name in ("000000.png", "000001.png"):
+        assert cv2.imwrite(str(tmp_path / name), img)
+    (tmp_path / "000002.png").symlink_to(tmp_path / "gone.png")
+    with pytest.raises(DataError, match="000002.png is a link to a file that does not exist"):
+        read_image_folder(tmp_path)
+    (tmp_path / "000002.png").unlink()
+    assert cv2.imwrite(str(tmp_path / "000001.webp"), img)  # the same number twice
+    with pytest.raises(DataError, match="000001.png and 000001.webp .* ambiguous"):
+        read_image_folder(tmp_path)
+
+
 # ---------------------------------------------------------------- the same errors via `ramvo prepare`
 
 

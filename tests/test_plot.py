@@ -150,3 +150,23 @@ def test_deepvo_checkpoint_has_no_glimpses(tiny_data, cache_dir, tmp_path, capsy
     err = _error(["heatmap", "--checkpoint", str(run / "checkpoints" / "best.pt"),
                   "--images", str(tiny_data / "sequences" / "02"), "--out", str(tmp_path / "h.png")], capsys)
     assert "no glimpses" in err
+
+
+def test_figures_take_the_format_of_their_suffix(tmp_path):
+    """.pdf, .svg and .jpg names get those formats; any other name gets PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ramvo.plots import save_png
+    from ramvo.plots.evaluation import save_figure
+
+    magic = {"f.pdf": b"%PDF", "f.svg": b"<?xml", "f.jpg": b"\xff\xd8", "f.png": b"\x89PNG", "f.out": b"\x89PNG"}
+    for name, head in magic.items():
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [0, 1])
+        assert save_png(fig, tmp_path / name).read_bytes().startswith(head), name
+    fig, ax = plt.subplots()
+    assert save_figure(fig, tmp_path / "e.pdf").read_bytes().startswith(b"%PDF")
+    plt.close("all")

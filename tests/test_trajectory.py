@@ -227,3 +227,11 @@ def test_evo_reads_our_files(tmp_path: Path) -> None:
     traj = file_interface.read_tum_trajectory_file(str(tmp_path / "t.txt"))
     assert np.allclose(traj.timestamps, t)
     assert np.allclose(np.array(traj.poses_se3), T, atol=1e-12)
+
+
+def test_a_device_is_not_read_as_a_trajectory() -> None:
+    """/dev/zero would never end: only regular files are read."""
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
+    with pytest.raises(TrajectoryError, match="not a regular file"):
+        load_trajectory("/dev/zero")

@@ -15,6 +15,7 @@ import argparse
 import importlib
 import logging
 import sys
+import warnings
 from typing import Sequence
 
 # name -> (module, one-line help). Order is the order of ``ramvo --help``.
@@ -71,8 +72,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     from ramvo.errors import RamvoError
 
+    def one_line(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+        """Warnings as one line in the CLI's own voice, not Python's file:line form."""
+        print(f"ramvo {args.command}: warning: {message}", file=sys.stderr)
+
     try:
-        return int(args._module.run(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            return int(args._module.run(args) or 0)
     except RamvoError as exc:
         print(f"ramvo {args.command}: error: {exc}", file=sys.stderr)
         return 1

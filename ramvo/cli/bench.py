@@ -43,6 +43,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ramvo.bench import BenchOptions, format_table, run_bench
 
+    if args.data is not None:
+        from pathlib import Path
+
+        from ramvo.errors import RamvoError
+
+        frames = Path(args.data) / "sequences" / "00" / "image_0"
+        if not frames.is_dir():
+            raise RamvoError(f"--data {args.data}: no folder {frames}; give a KITTI-layout folder "
+                             "with sequences/00/image_0, or leave --data out")
     engines = ("torch", "onnx") if args.engine == "both" else (args.engine,)
     options = BenchOptions(
         threads=args.threads,

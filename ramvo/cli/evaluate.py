@@ -167,20 +167,22 @@ def run(args: argparse.Namespace) -> int:
     from ramvo.trajectory import load_trajectory
 
     pairs = _pairs(args)
-    plot_dir = check_output_dir(args.plot, "--plot folder") if args.plot else None
+    # checked now, created only once every pair is evaluated: a bad input leaves no empty folder
+    plot_dir = check_output_dir(args.plot, "--plot folder", create=False) if args.plot else None
 
-    results = []
-    plots: list[str] = []
-    names = _plot_names(pairs)
-    for (gt_path, pred_path), name in zip(pairs, names):
+    results, loaded = [], []
+    for gt_path, pred_path in pairs:  # every pair is read and evaluated before anything is written
         gt = load_trajectory(gt_path, args.format)
         pred = load_trajectory(pred_path, args.format)
-        res = evaluate(gt.poses, pred.poses, align=args.align, truncate=args.truncate,
-                       gt_name=gt_path.name, pred_name=pred_path.name)
-        results.append(res)
-        if plot_dir is not None:
-            from ramvo.plots.evaluation import plot_segment_errors, plot_top_view
+        results.append(evaluate(gt.poses, pred.poses, align=args.align, truncate=args.truncate,
+                                gt_name=gt_path.name, pred_name=pred_path.name))
+        loaded.append((gt, pred))
+    plots: list[str] = []
+    if plot_dir is not None:
+        from ramvo.plots.evaluation import plot_segment_errors, plot_top_view
 
+        check_output_dir(plot_dir, "--plot folder")  # creates it
+        for (gt_path, pred_path), name, res, (gt, pred) in zip(pairs, _plot_names(pairs), results, loaded):
             n = res.n_poses
             title = f"{pred_path.name} vs {gt_path.name}"
             plots.append(str(plot_top_view(gt.poses[:n], pred.poses[:n], plot_dir / f"{name}_trajectory.png",

@@ -25,9 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ramvo.fileio import check_output_path
+    from pathlib import Path
+
+    from ramvo.fileio import check_distinct, check_output_path
 
     out = check_output_path(args.onnx, "ONNX file")  # before loading anything
+    checkpoint = Path(args.checkpoint)
+    check_distinct({"ONNX file": out}, {"checkpoint": checkpoint if checkpoint.is_file() else None})
 
     from ramvo.export import export_onnx
     from ramvo.predict import Odometry

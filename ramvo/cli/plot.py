@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                    "model looks to estimate the motion from frame K to K+1.")
     _model_source(g)
     g.add_argument("--frame", type=int, default=0, metavar="K", help="draw the pair (K, K+1) (default 0)")
-    g.add_argument("--out", required=True, help="output PNG")
+    g.add_argument("--out", required=True, help="output figure: PNG, or PDF, SVG or JPEG by the name's suffix")
     g.add_argument("--gif", default=None, metavar="OUT.gif", help="also an animated GIF of the pairs from K on")
     g.add_argument("--frames", type=int, default=20, metavar="N", help="pairs in the GIF (default 20)")
     g.add_argument("--fps", type=float, default=4.0, help="GIF frames per second (default 4)")
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        description="Heatmap of the glimpse centres chosen by the policy over every pair "
                                    "of a sequence, over its first frame.")
     _model_source(h)
-    h.add_argument("--out", required=True, help="output PNG")
+    h.add_argument("--out", required=True, help="output figure: PNG, or PDF, SVG or JPEG by the name's suffix")
     h.add_argument("--max-frames", type=int, default=None, metavar="N", help="only the first N frames")
     h.set_defaults(_figure=_heatmap)
 
@@ -44,14 +44,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--gt", required=True, help="ground-truth trajectory (KITTI format)")
     t.add_argument("--pred", action="append", required=True, metavar="NAME=FILE",
                    help="a predicted trajectory and its legend name (repeatable); FILE alone uses its stem")
-    t.add_argument("--out", required=True, help="output PNG")
+    t.add_argument("--out", required=True, help="output figure: PNG, or PDF, SVG or JPEG by the name's suffix")
     t.add_argument("--title", default="", help="figure title")
     t.set_defaults(_figure=_trajectories)
 
     r = sub.add_parser("training", help="losses, reward, policy std and validation metrics of a run",
                        description="Training curves from a run folder's history.jsonl.")
     r.add_argument("--run", required=True, help="run folder of `ramvo train` (or its history.jsonl)")
-    r.add_argument("--out", required=True, help="output PNG")
+    r.add_argument("--out", required=True, help="output figure: PNG, or PDF, SVG or JPEG by the name's suffix")
     r.add_argument("--title", default=None, help="figure title (default: the run folder's name)")
     r.set_defaults(_figure=_training)
 
@@ -64,11 +64,21 @@ def _model_source(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ramvo.fileio import check_output_path
+    from ramvo.fileio import check_distinct, check_output_path
 
     outputs = [check_output_path(args.out, "figure")]
     if getattr(args, "gif", None):
         outputs.append(check_output_path(args.gif, "GIF"))
+    checkpoint = Path(args.checkpoint) if getattr(args, "checkpoint", None) else None
+    inputs: dict[str, Any] = {
+        "checkpoint": checkpoint if checkpoint is not None and checkpoint.is_file() else None,
+        "ground truth": getattr(args, "gt", None),
+        "prediction": [p.split("=", 1)[-1] for p in getattr(args, "pred", None) or []],
+        "training history": getattr(args, "run", None),
+    }
+    if getattr(args, "images", None) and Path(args.images).is_dir():
+        inputs["input frame"] = [p for p in Path(args.images).rglob("*") if p.is_file()]
+    check_distinct({"figure": args.out, "GIF": getattr(args, "gif", None)}, inputs)
     args._figure(args)
     for path in outputs:
         print(f"wrote {path}")

@@ -9,7 +9,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
                    help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--images", help="folder of frames (png, jpg, webp), sorted by the number in the name")
+    src.add_argument("--images", help="folder of frames (png, jpg, webp), sorted by the number in the name, "
+                                      "or a KITTI sequence folder (its image_0)")
     src.add_argument("--video", help="a video file readable by OpenCV")
     p.add_argument("--out", required=True, help="output trajectory file")
     p.add_argument("--format", choices=["kitti", "tum"], default="kitti")
@@ -25,51 +26,64 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     from pathlib import Path
 
-    from ramvo.fileio import check_output_path
+    from ramvo.errors import PredictError
+    from ramvo.fileio import check_distinct, check_output_path
 
     out = check_output_path(args.out, "trajectory")
     gl = check_output_path(args.glimpses_out, "glimpse file") if args.glimpses_out else None
     sig = check_output_path(args.sigma_out, "uncertainty file") if args.sigma_out else None
     if args.batch_size < 1:
-        from ramvo.errors import PredictError
-
         raise PredictError("--batch-size must be at least 1")
 
     # the input is checked before the (slow) model load
+    frames = None
     if args.images:
         from ramvo.data.kitti import read_image_folder
 
-        frames = read_image_folder(Path(args.images))
+        folder = Path(args.images)
+        if (folder / "image_0").is_dir():  # a KITTI sequence folder
+            folder = folder / "image_0"
+        frames = read_image_folder(folder)
         if len(frames) < 2:
-            from ramvo.errors import PredictError
-
             raise PredictError(f"image folder {args.images} holds {len(frames)} frame; "
                                "at least 2 are needed to estimate motion")
     else:
         _check_video(Path(args.video))
+    checkpoint = Path(args.checkpoint)
+    check_distinct({"trajectory": out, "glimpse file": gl, "uncertainty file": sig},
+                   {"checkpoint": checkpoint if checkpoint.is_file() else None,
+                    "input frame": frames, "video": args.video})
 
     from ramvo.predict import Odometry, iter_video, video_frame_count
 
     if args.engine == "onnx":
         from ramvo.export import OnnxOdometry
 
-        vo = OnnxOdometry.from_checkpoint(args.checkpoint)
+        vo = OnnxOdometry.from_checkpoint(args.checkpoint, device=args.device)
     else:
         vo = Odometry.from_checkpoint(args.checkpoint, device=args.device)
     if sig is not None and not vo.has_uncertainty:
-        from ramvo.errors import PredictError
-
         raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty "
                            "(train a config with uncertainty=true, e.g. espvo-small)")
-    if args.images:
+    decoded = [0]
+    if frames is not None:
         total = len(frames)
         source = frames
     else:
         total = video_frame_count(args.video)
-        source = iter_video(args.video)
-    pred = vo.predict(source, batch_size=args.batch_size, progress=not args.no_progress, total=total)
+        source = _counted(iter_video(args.video), decoded)
+    try:
+        pred = vo.predict(source, batch_size=args.batch_size, progress=not args.no_progress, total=total)
+    except PredictError as exc:
+        if args.video:  # name the video: its frames have no file names of their own
+            raise PredictError(f"video {args.video}: {exc}") from None
+        raise
+    if args.video and total and decoded[0] < total:
+        print(f"ramvo predict: warning: video {args.video} announces {total} frames but only "
+              f"{decoded[0]} could be decoded (a truncated or damaged file?)", file=sys.stderr)
 
     from ramvo.trajectory import save_trajectory
 
@@ -87,13 +101,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _counted(frames, count):  # type: ignore[no-untyped-def]
+    """Yield ``frames``, counting them in ``count[0]``."""
+    for frame in frames:
+        count[0] += 1
+        yield frame
+
+
 def _check_video(path) -> None:  # type: ignore[no-untyped-def]
     import cv2
 
     from ramvo.errors import PredictError
 
-    if not path.is_file():
+    if path.is_dir():
+        raise PredictError(f"video {path} is a folder; give a video file, or --images for a folder of frames")
+    if not path.exists():
         raise PredictError(f"video {path} does not exist")
+    if not path.is_file():
+        raise PredictError(f"video {path} is not a regular file; give a video file")
     cap = cv2.VideoCapture(str(path))
     try:
         if not cap.isOpened():

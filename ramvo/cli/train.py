@@ -15,7 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a config field (repeatable), e.g. --set lr=3e-4")
     p.add_argument("--resume", action="store_true", help="continue the training in --out exactly")
     p.add_argument("--init-from", default=None, metavar="CKPT",
-                   help="start from the weights of another checkpoint (fine-tuning)")
+                   help="start from the weights of another checkpoint (fine-tuning), or of a bundled "
+                        "model (kitti-subset)")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--cache", default=None, help="preprocessing cache folder "
                    "(default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
@@ -39,7 +40,13 @@ def run(args: argparse.Namespace) -> int:
     cfg = get_config(args.config, args.overrides)
     get_split(args.split, Path(args.data))
     check_output_dir(Path(args.out), "run folder", create=False)
+    if args.resume and args.init_from:
+        from ramvo.errors import TrainError
 
+        raise TrainError("--resume continues the run in --out with its own weights, so --init-from "
+                         f"{args.init_from} would be ignored; give one of the two")
+
+    from ramvo.predict import resolve_checkpoint
     from ramvo.train.trainer import TrainOptions, train
 
     opts = TrainOptions(
@@ -55,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         detect_anomaly=args.detect_anomaly,
         max_batches_per_epoch=args.max_batches,
         checkpoint_seconds=args.checkpoint_seconds,
-        init_from=Path(args.init_from) if args.init_from else None,
+        init_from=resolve_checkpoint(args.init_from) if args.init_from else None,
     )
     res = train(cfg, opts)
     print(f"last checkpoint: {res.last_checkpoint}")

@@ -244,17 +244,29 @@ def read_image_folder(folder: str | Path) -> list[Path]:
     """Images of a plain folder, sorted naturally by the numbers in their names.
 
     ``frame2.png`` comes before ``frame10.png``. Accepts
-    png/jpg/jpeg/webp/bmp; an empty folder raises :class:`DataError`.
+    png/jpg/jpeg/webp/bmp; an empty folder, a link to a missing file and two
+    frames that sort alike (``1.png`` and ``1.webp``) raise :class:`DataError`.
     """
     folder = Path(folder).expanduser()
     if not folder.exists():
         raise DataError(f"image folder {folder} does not exist")
     if not folder.is_dir():
         raise DataError(f"{folder} is not a folder; give the folder that holds the frames")
-    images = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in FOLDER_EXTENSIONS]
+    entries = [p for p in folder.iterdir() if p.suffix.lower() in FOLDER_EXTENSIONS]
+    broken = sorted(p.name for p in entries if p.is_symlink() and not p.exists())
+    if broken:
+        raise DataError(f"frame {folder / broken[0]} is a link to a file that does not exist; "
+                        "restore the file or remove the link")
+    images = [p for p in entries if p.is_file()]
     if not images:
         raise DataError(
             f"image folder {folder} holds no images ({', '.join(FOLDER_EXTENSIONS)}); "
             "put the frames there, named so that they sort in time order (e.g. 000000.png)"
         )
-    return sorted(images, key=_natural_key)
+    images.sort(key=_natural_key)
+    stems = [_natural_key(Path(p.stem)) for p in images]
+    for (a, ka), (b, kb) in zip(zip(images, stems), zip(images[1:], stems[1:])):
+        if ka == kb:
+            raise DataError(f"frames {a.name} and {b.name} in {folder} have the same name and number, "
+                            "so their order is ambiguous; keep one of them")
+    return images

@@ -28,11 +28,13 @@ R_COLOR = "#ff7f0e"
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> Path:
-    """Write ``fig`` as PNG to ``path`` atomically; return the path."""
+    """Write ``fig`` to ``path`` atomically (PNG unless the suffix names another format); return the path."""
+    from . import figure_format
+
     FigureCanvasAgg(fig)
     target = Path(path)
     with atomic_path(target) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, format=figure_format(target), dpi=dpi, bbox_inches="tight")
     logger.debug("wrote %s", target)
     return target
 
