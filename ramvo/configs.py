@@ -242,8 +242,8 @@ class RamvoConfig:
         return hashlib.sha1(canonical.encode("utf-8")).hexdigest()[:8]
 
     def describe(self) -> str:
-        """One line: the preset's description, or a summary for a custom config."""
-        if self.name in DESCRIPTIONS:
+        """One line: the preset's description (while the config is that preset), or a summary."""
+        if self.name in DESCRIPTIONS and PRESETS.get(self.name) == self:
             return DESCRIPTIONS[self.name]
         return f"{self.glimpses} glimpses, H={self.hidden}, policy {self.policy}, rl {self.rl}"
 

@@ -17,6 +17,11 @@ from typing import IO, Iterable, Iterator, Mapping
 from .errors import RamvoError
 
 
+_EXAMPLES = (("figure", "figure.png"), ("gif", "pairs.gif"), ("onnx", "model.onnx"),
+             ("glimpse", "glimpses.csv"), ("uncertainty", "sigma.csv"))
+"""An example file name for each kind of output, for the error that got a folder."""
+
+
 def check_output_path(path: str | os.PathLike[str], what: str = "output file") -> Path:
     """Fail early (before any work) if ``path`` cannot be written.
 
@@ -27,7 +32,8 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output file") -
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
-        raise RamvoError(f"{what} {p} is a folder; give a file name such as {p / 'out.txt'}")
+        example = next((name for word, name in _EXAMPLES if word in what.lower()), "out.txt")
+        raise RamvoError(f"{what} {p} is a folder; give a file name such as {p / example}")
     if parent.exists() and not parent.is_dir():
         raise RamvoError(f"cannot write {what} {p}: {parent} is a file, not a folder")
     if not parent.is_dir():

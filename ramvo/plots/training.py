@@ -44,6 +44,7 @@ def read_history(run: str | os.PathLike[str]) -> list[dict[str, Any]]:
     except (OSError, UnicodeDecodeError) as exc:
         raise PlotError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
     by_epoch: dict[int, dict[str, Any]] = {}
+    skipped: list[int] = []
     for lineno, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
@@ -51,11 +52,17 @@ def read_history(run: str | os.PathLike[str]) -> list[dict[str, Any]]:
             record = json.loads(line)
             epoch = int(record["epoch"])
         except (ValueError, KeyError, TypeError):
-            log.warning("%s:%d: not a history record; skipped", path, lineno)
+            skipped.append(lineno)
             continue
         by_epoch[epoch] = record
     if not by_epoch:
+        if skipped:
+            raise PlotError(f"{path} holds no training-history record (a JSON line with an epoch); "
+                            "give a run folder of `ramvo train` or its history.jsonl")
         raise PlotError(f"{path} holds no epoch yet; plot the run once it has finished an epoch")
+    if skipped:
+        log.warning("%s: %d line(s) are not history records (first: line %d); skipped",
+                    path, len(skipped), skipped[0])
     return [by_epoch[e] for e in sorted(by_epoch)]
 
 
