@@ -305,7 +305,7 @@ def test_predict_outputs_that_would_destroy_inputs_or_cannot_be_made(bad, tmp_pa
     assert {p: p.read_bytes() for p in before} == before and not (tmp_path / "traj.txt").exists()
 
 
-@pytest.mark.parametrize("case", ["cuda-without-gpu", "video-is-folder"])
+@pytest.mark.parametrize("case", ["cuda-without-gpu", "video-is-folder", "video-garbage"])
 def test_predict_device_and_video_refused_before_work(bad, tmp_path, case):
     import torch
 
@@ -316,9 +316,15 @@ def test_predict_device_and_video_refused_before_work(bad, tmp_path, case):
         proc = ramvo("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
                      "--device", "cuda", "--no-progress")
         assert "no CUDA GPU" in refused(proc, "predict")
-    else:
+    elif case == "video-is-folder":
         proc = ramvo("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
         assert "is a folder" in refused(proc, "predict", str(bad["imgs_mixed"]))
+    else:  # FFmpeg's own complaint ("moov atom not found") is not printed before ramvo's line
+        video = tmp_path / "drive.mp4"
+        video.write_bytes(bytes(range(256)) * 20)
+        proc = ramvo("predict", "--checkpoint", bad["ckpt"], "--video", video, "--out", out)
+        assert "cannot open video" in refused(proc, "predict", str(video))
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()
 
 

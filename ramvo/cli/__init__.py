@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 import warnings
 from typing import Sequence
@@ -65,6 +66,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if not args.verbose:
+        # FFmpeg (inside OpenCV) prints its own lines for a broken video before ramvo's error;
+        # fatal ones only, unless -v. Read when OpenCV first opens a video (cv2 is imported lazily)
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "8")
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(message)s",
