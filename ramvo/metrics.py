@@ -234,8 +234,9 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool = False) -> tuple[np.
     """Least-squares ``(R [3,3], t [3], s)`` with ``y ~ s R x + t`` for points ``[N, 3]``.
 
     Umeyama (1991). Collinear or planar point sets are accepted (the aligned
-    points are then still unique); a prediction that does not move cannot be
-    scaled and raises :class:`MetricsError`.
+    points are then still unique); with ``with_scale``, a prediction or a ground
+    truth that does not move raises :class:`MetricsError` (no scale to fit, or
+    the scale 0 that collapses the prediction).
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
@@ -253,6 +254,9 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool = False) -> tuple[np.
     if with_scale:
         if var_x <= 1e-12:
             raise MetricsError("the prediction does not move, so no Sim(3) scale can be fitted; use --align se3 or none")
+        if float((yc**2).sum(axis=1).mean()) <= 1e-12:
+            raise MetricsError("the ground truth does not move, so a Sim(3) alignment would shrink the "
+                               "prediction to a point (scale 0, ATE 0); use --align se3 or none")
         s = float(np.trace(np.diag(D) @ S) / var_x)
     else:
         s = 1.0

@@ -230,8 +230,10 @@ def test_ate_straight_line_is_accepted_and_static_sim3_is_refused() -> None:
     gt = straight_line(100)
     assert ate(gt, straight_line(100, scale=1.1), "sim3").rmse == pytest.approx(0, abs=1e-9)
     assert ate(gt, straight_line(100, scale=1.1), "se3").rmse > 0
-    with pytest.raises(MetricsError, match="does not move"):
+    with pytest.raises(MetricsError, match="prediction does not move"):
         ate(gt, straight_line(100, scale=0.0), "sim3")
+    with pytest.raises(MetricsError, match="ground truth does not move"):
+        ate(straight_line(100, scale=0.0), gt, "sim3")
     with pytest.raises(MetricsError, match="unknown alignment"):
         ate(gt, gt, "affine")
 
