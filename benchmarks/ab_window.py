@@ -1,10 +1,12 @@
-"""The glimpse window as slices (CPU eager) against the traceable gather, A/B in one process.
+"""The glimpse window as one slice per patch against the library's batched gather, A/B.
 
-Two identical ppo-256 models, one reading its patches with
-``GlimpseSensor.window_gather`` (the route the ONNX graph takes), one with
-``window_slices`` (what eager mode on the CPU takes): the window alone at
-batch 32, the eager batch-1 forward and the full hybrid training step at
-batch 32, calls interleaved and the order alternated.
+``GlimpseSensor.window`` gathers the largest patch of every pair of a batch
+with one index grid and a mask. The variant here copies each patch's part
+inside the image into a zeroed buffer, one Python iteration per pair. Both
+give bitwise the same patches (checked first). Two identical ppo-256
+models, one patched with the variant: the window alone at batch 32, the eager
+batch-1 forward and the full hybrid training step at batch 32, calls
+interleaved and the order alternated.
 
     python benchmarks/ab_window.py
 """
@@ -13,13 +15,30 @@ from __future__ import annotations
 
 import statistics
 import time
+from types import MethodType
 from typing import Callable
 
 import torch
 
 from ramvo.configs import get_config
 from ramvo.model.factory import build_model
+from ramvo.model.glimpse import GlimpseSensor, location_to_pixels
 from ramvo.train.step import HybridStep
+
+
+def window_slices(self: GlimpseSensor, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+    """``GlimpseSensor.window`` as one rectangular copy per patch."""
+    height, width = pair.shape[-2], pair.shape[-1]
+    S, m = self.sizes[-1], self.margin
+    centres = location_to_pixels(l.detach().clamp(-1.0, 1.0), height, width, round=True).tolist()
+    out = pair.new_zeros(pair.shape[0], pair.shape[1], S, S)
+    for b, (col, row) in enumerate(centres):
+        r0, c0 = row - m, col - m  # the patch's top-left pixel, may lie outside the image
+        top, bottom = max(r0, 0), min(r0 + S, height)
+        left, right = max(c0, 0), min(c0 + S, width)
+        if bottom > top and right > left:
+            out[b, :, top - r0:bottom - r0, left - c0:right - c0] = pair[b, :, top:bottom, left:right]
+    return out
 
 
 def ab(variants: dict[str, Callable[[], object]], runs: int) -> dict[str, float]:
@@ -41,14 +60,16 @@ def main() -> None:
     for route in ("gather", "slices"):
         torch.manual_seed(0)
         models[route] = build_model(cfg)
-    models["gather"].glimpse.sensor.window = models["gather"].glimpse.sensor.window_gather
+    sensor = models["slices"].glimpse.sensor
+    sensor.window = MethodType(window_slices, sensor)
     g = torch.Generator().manual_seed(0)
     batch = torch.randn(32, 2, cfg.height, cfg.width, generator=g)
     pose = torch.randn(32, 6, generator=g)
-    l = torch.rand(32, 2, generator=g) * 2 - 1
+    l = torch.rand(32, 2, generator=g) * 2.6 - 1.3  # some centres off the image
     one = batch[:1].clone()
-
     sensors = {route: m.glimpse.sensor for route, m in models.items()}
+    assert torch.equal(sensors["gather"].window(batch, l), sensors["slices"].window(batch, l))
+
     print("window, batch 32 (ms):", ab({r: (lambda s=s: s.window(batch, l)) for r, s in sensors.items()}, 100))
     for m in models.values():
         m.eval()

@@ -384,10 +384,9 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
         from .data.targets import integrate_targets
         from .metrics import sigma_coverage
         from .predict import Odometry, predict_dataset, predict_dataset_sigma
-        from .train.trainer import resolve_device
 
         if not odometry:
-            odometry.append(Odometry.from_checkpoint(last, device=str(resolve_device(opts.device))))
+            odometry.append(Odometry.from_checkpoint(last, device=opts.device))
         vo = odometry[0]
         seq = build_cache(opts.data, name, cache_dir=opts.cache_dir, settings=vo.settings, progress=False)
         dataset = PairDataset([seq], vo.image_stats, vo.target_stats)

@@ -86,10 +86,11 @@ class Deterministic(nn.Module):
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
         self.model = model
-        self.outputs = ["pose", "locations"] + (["log_var"] if has_uncertainty_head(model) else [])
+        self.uncertain = has_uncertainty_head(model)
+        self.outputs = ["pose", "locations"] + (["log_var"] if self.uncertain else [])
 
     def forward(self, pair: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        if has_uncertainty_head(self.model):
+        if self.uncertain:
             out, log_var = self.model.forward_uncertain(pair)
             return out.pose, out.locations, log_var
         out = self.model(pair, deterministic=True)
@@ -356,7 +357,7 @@ def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None 
 
 
 def _cpu_only(device: str | torch.device) -> None:
-    if str(device).split(":")[0] != "cpu":
+    if torch.device(device).type != "cpu":
         raise ExportError(f"the onnx engine runs on the CPU only, not on {device}; "
                           "use --engine torch for a GPU")
 

@@ -30,6 +30,7 @@ import torch
 from .configs import RamvoConfig
 from .data.preprocess import ImageStats, PreprocessSettings, normalize, preprocess, to_gray
 from .data.targets import TargetStats
+from .device import resolve_device
 from .errors import CheckpointError, PredictError
 from .geometry import vector_to_pose
 
@@ -73,17 +74,6 @@ class Prediction:
     relative: np.ndarray
     locations: np.ndarray | None
     sigma: np.ndarray | None = None
-
-
-def check_device(device: str | torch.device) -> torch.device:
-    """``device`` as a :class:`torch.device`, or a :class:`PredictError` when it cannot run here."""
-    try:
-        d = torch.device(device)
-    except (RuntimeError, TypeError):
-        raise PredictError(f"unknown device {device!r}; use cpu or cuda") from None
-    if d.type == "cuda" and not torch.cuda.is_available():
-        raise PredictError("--device cuda asked but no CUDA GPU is available; use --device cpu")
-    return d
 
 
 def has_uncertainty_head(model: torch.nn.Module) -> bool:
@@ -180,7 +170,7 @@ class Odometry:
     ) -> None:
         from .export import fused
 
-        device = check_device(device)
+        device = resolve_device(device, PredictError)
         # an inference copy with the coarse glimpse encoders fused (same outputs, fewer calls)
         self.model = fused(model.to(device)).eval()
         self.config = config
@@ -196,7 +186,7 @@ class Odometry:
         from .model.factory import build_model
         from .train.checkpoint import load_checkpoint
 
-        check_device(device)  # before the (slow) load
+        resolve_device(device, PredictError)  # before the (slow) load
         path = resolve_checkpoint(path)
         state = load_checkpoint(path)
         try:

@@ -80,21 +80,6 @@ def test_sensor_matches_naive_crop_with_borders_and_corners():
                                        err_msg=f"location {x, y}, scale {size}")
 
 
-def test_sensor_window_slices_equal_the_traceable_gather():
-    """The CPU eager route (one slice per patch) and the gather the ONNX graph uses agree bitwise."""
-    g = torch.Generator().manual_seed(1)
-    sensor = GlimpseSensor(32, 3)
-    pair = torch.randn(16, 2, 70, 150, generator=g)
-    corners = torch.tensor([[-1, -1], [1, 1], [-1, 1], [1, -1], [0, 0], [1.7, 0.2]], dtype=torch.float32)
-    l = torch.cat([corners, torch.rand(10, 2, generator=g) * 2.6 - 1.3])  # some centres off the image
-    slices, gathered = sensor.window_slices(pair, l), sensor.window_gather(pair, l)
-    assert slices.shape == (16, 2, 128, 128)
-    assert torch.equal(slices, gathered)
-    assert torch.equal(sensor.window(pair, l), slices)  # eager on the CPU takes the slices
-    small = torch.randn(3, 2, 20, 30, generator=g)  # the patch larger than the image
-    assert torch.equal(sensor.window_slices(small, l[:3]), sensor.window_gather(small, l[:3]))
-
-
 def test_sensor_finest_scale_is_exact_pixels_and_outside_is_zero():
     H, W = 40, 60
     pair = torch.arange(2 * H * W, dtype=torch.float32).reshape(1, 2, H, W) + 1

@@ -41,17 +41,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ramvo.bench import BenchOptions, format_table, run_bench
+    from pathlib import Path
 
-    if args.data is not None:
-        from pathlib import Path
+    from ramvo.bench import BenchOptions, format_table, kitti_frames, run_bench
+    from ramvo.errors import BenchError
 
-        from ramvo.errors import RamvoError
-
-        frames = Path(args.data) / "sequences" / "00" / "image_0"
-        if not frames.is_dir():
-            raise RamvoError(f"--data {args.data}: no folder {frames}; give a KITTI-layout folder "
-                             "with sequences/00/image_0, or leave --data out")
+    # the library falls back to generated frames where a folder has none; a --data the user
+    # names must hold them
+    if args.data is not None and not kitti_frames(Path(args.data)):
+        raise BenchError(f"--data {args.data}: no frames in {Path(args.data) / 'sequences' / '00' / 'image_0'}; "
+                         "give a KITTI-layout folder with sequences/00/image_0, or leave --data out")
     engines = ("torch", "onnx") if args.engine == "both" else (args.engine,)
     options = BenchOptions(
         threads=args.threads,

@@ -76,8 +76,10 @@ def run(args: argparse.Namespace) -> int:
         "prediction": [p.split("=", 1)[-1] for p in getattr(args, "pred", None) or []],
         "training history": getattr(args, "run", None),
     }
-    if getattr(args, "images", None) and Path(args.images).is_dir():
-        inputs["input frame"] = [p for p in Path(args.images).rglob("*") if p.is_file()]
+    if getattr(args, "images", None):  # listed once, here; the model figures read args._frame_files
+        from ramvo.data.kitti import read_image_folder
+
+        args._frame_files = inputs["input frame"] = read_image_folder(args.images)
     check_distinct({"figure": args.out, "GIF": getattr(args, "gif", None)}, inputs)
     args._figure(args)
     for path in outputs:
@@ -86,15 +88,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- model figures
-
-
-def _frames(images: str) -> list[Path]:
-    from ramvo.data.kitti import read_image_folder
-
-    folder = Path(images)
-    if (folder / "image_0").is_dir():
-        folder = folder / "image_0"
-    return read_image_folder(folder)
 
 
 def _attention_model(checkpoint: str, device: str) -> Any:
@@ -125,7 +118,7 @@ def _glimpses(args: argparse.Namespace) -> None:
     from ramvo.errors import PlotError
     from ramvo.plots.glimpses import plot_glimpses
 
-    frames = _frames(args.images)
+    frames = args._frame_files
     k = args.frame
     if not 0 <= k < len(frames) - 1:
         raise PlotError(f"--frame {k} is out of range: {args.images} has {len(frames)} frames, "
@@ -184,7 +177,7 @@ def _heatmap(args: argparse.Namespace) -> None:
     from ramvo.errors import PlotError
     from ramvo.plots.glimpses import plot_heatmap
 
-    frames = _frames(args.images)
+    frames = args._frame_files
     if args.max_frames is not None:
         if args.max_frames < 2:
             raise PlotError(f"--max-frames must be at least 2 (got {args.max_frames})")

@@ -43,10 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if args.images:
         from ramvo.data.kitti import read_image_folder
 
-        folder = Path(args.images)
-        if (folder / "image_0").is_dir():  # a KITTI sequence folder
-            folder = folder / "image_0"
-        frames = read_image_folder(folder)
+        frames = read_image_folder(Path(args.images))
         if len(frames) < 2:
             raise PredictError(f"image folder {args.images} holds {len(frames)} frame; "
                                "at least 2 are needed to estimate motion")

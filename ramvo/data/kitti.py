@@ -243,7 +243,8 @@ def _natural_key(path: Path) -> tuple[object, ...]:
 def read_image_folder(folder: str | Path) -> list[Path]:
     """Images of a plain folder, sorted naturally by the numbers in their names.
 
-    ``frame2.png`` comes before ``frame10.png``. Accepts
+    A KITTI sequence folder (one with an ``image_0`` subfolder) stands for its
+    ``image_0``. ``frame2.png`` comes before ``frame10.png``. Accepts
     png/jpg/jpeg/webp/bmp; an empty folder, a link to a missing file and two
     frames that sort alike (``1.png`` and ``1.webp``) raise :class:`DataError`.
     """
@@ -252,6 +253,8 @@ def read_image_folder(folder: str | Path) -> list[Path]:
         raise DataError(f"image folder {folder} does not exist")
     if not folder.is_dir():
         raise DataError(f"{folder} is not a folder; give the folder that holds the frames")
+    if (folder / "image_0").is_dir():  # a KITTI sequence folder
+        folder = folder / "image_0"
     entries = [p for p in folder.iterdir() if p.suffix.lower() in FOLDER_EXTENSIONS]
     broken = sorted(p.name for p in entries if p.is_symlink() and not p.exists())
     if broken:

@@ -70,40 +70,10 @@ class GlimpseSensor(nn.Module):
     def window(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
         """The largest patch ``[B, C, S, S]`` centred at ``l [B, 2]``, zero outside the image.
 
-        Reads the unpadded pair ``[B, C, H, W]``. On the CPU in eager mode each
-        patch is one slice copied into a zeroed buffer (:meth:`window_slices`);
-        while tracing (ONNX export), compiling, or on an accelerator, one gather
-        over the whole batch (:meth:`window_gather`). Both give the same values.
+        Reads the unpadded pair ``[B, C, H, W]``: the patch's rows and columns
+        are clamped into the image for one gather over the whole batch, and the
+        pixels whose row or column falls outside are then set to zero.
         """
-        if (pair.device.type == "cpu" and not torch.jit.is_tracing()
-                and not torch.jit.is_scripting() and not torch.compiler.is_compiling()):
-            return self.window_slices(pair, l)
-        return self.window_gather(pair, l)
-
-    def window_slices(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
-        """:meth:`window` as one rectangular copy per patch (the part inside the image).
-
-        Cheaper than the gather on the CPU (no index grid, no mask: 1.4 against
-        2.7 ms for a batch of 32 patches, ``benchmarks/ab_window.py``), but the centres are read back as
-        Python integers and the loop runs once per batch element.
-        """
-        height, width = pair.shape[-2], pair.shape[-1]
-        S, m = self.sizes[-1], self.margin
-        l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
-        centres = location_to_pixels(l, height, width, round=True).tolist()  # [[col, row], ...]
-        out = pair.new_zeros(pair.shape[0], pair.shape[1], S, S)
-        for b, (col, row) in enumerate(centres):
-            r0, c0 = row - m, col - m  # the patch's top-left pixel, may lie outside the image
-            top, bottom = max(r0, 0), min(r0 + S, height)
-            left, right = max(c0, 0), min(c0 + S, width)
-            if bottom > top and right > left:
-                out[b, :, top - r0:bottom - r0, left - c0:right - c0] = pair[b, :, top:bottom, left:right]
-        return out
-
-    def window_gather(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
-        """:meth:`window` as one gather: the patch's rows and columns are clamped
-        into the image, and the pixels whose row or column falls outside are then
-        set to zero. Traceable (the ONNX graph uses it) and batch-parallel."""
         height, width = pair.shape[-2], pair.shape[-1]
         S = self.sizes[-1]
         l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge

@@ -42,6 +42,7 @@ import torch
 from torch import Tensor
 
 from ..configs import RamvoConfig
+from ..device import resolve_device
 from ..errors import ConfigError, TrainError
 from ..fileio import atomic_open, check_output_dir
 from . import distributed as D
@@ -79,16 +80,6 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list)
 
 
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise TrainError("--device cuda asked but no CUDA GPU is available; use --device cpu or auto")
-    if name not in ("cpu", "cuda"):
-        raise TrainError(f"unknown device {name!r}; use auto, cpu or cuda")
-    return torch.device(name)
-
-
 def epoch_order(n: int, seed: int, epoch: int) -> Tensor:
     """The permutation of sample indices for ``epoch``: a pure function of (seed, epoch)."""
     g = torch.Generator().manual_seed(int(seed) * 100_003 + int(epoch))
@@ -101,7 +92,7 @@ class Trainer:
     def __init__(self, config: RamvoConfig, options: TrainOptions) -> None:
         self.cfg = config
         self.opt = options
-        self.device = resolve_device(options.device)
+        self.device = resolve_device(options.device, TrainError)
         self.dist = D.setup(self.device)
         self.run_dir = Path(options.out)
         self.ckpt_dir = self.run_dir / "checkpoints"
