@@ -13,12 +13,11 @@ interleaved and the order alternated.
 
 from __future__ import annotations
 
-import statistics
-import time
 from types import MethodType
 from typing import Callable
 
 import torch
+from ab_tried import interleaved  # beside this script
 
 from ramvo.configs import get_config
 from ramvo.model.factory import build_model
@@ -41,18 +40,6 @@ def window_slices(self: GlimpseSensor, pair: torch.Tensor, l: torch.Tensor) -> t
     return out
 
 
-def ab(variants: dict[str, Callable[[], object]], runs: int) -> dict[str, float]:
-    for run in variants.values():
-        run()
-    times: dict[str, list[float]] = {name: [] for name in variants}
-    for k in range(runs):
-        for name, run in (list(variants.items()) if k % 2 else list(variants.items())[::-1]):
-            t = time.perf_counter()
-            run()
-            times[name].append(time.perf_counter() - t)
-    return {name: 1000 * statistics.median(ts) for name, ts in times.items()}
-
-
 def main() -> None:
     torch.set_num_threads(2)
     cfg = get_config("ppo-256")
@@ -70,7 +57,7 @@ def main() -> None:
     sensors = {route: m.glimpse.sensor for route, m in models.items()}
     assert torch.equal(sensors["gather"].window(batch, l), sensors["slices"].window(batch, l))
 
-    print("window, batch 32 (ms):", ab({r: (lambda s=s: s.window(batch, l)) for r, s in sensors.items()}, 100))
+    print("window, batch 32 (ms):", interleaved({r: (lambda s=s: s.window(batch, l)) for r, s in sensors.items()}, 100))
     for m in models.values():
         m.eval()
 
@@ -80,10 +67,10 @@ def main() -> None:
                 return m(one, deterministic=True)
         return run
 
-    print("eager forward, batch 1 (ms):", ab({r: infer(m) for r, m in models.items()}, 100))
+    print("eager forward, batch 1 (ms):", interleaved({r: infer(m) for r, m in models.items()}, 100))
     steps = {r: HybridStep(m.train(), cfg) for r, m in models.items()}
     print("training step, batch 32 (ms):",
-          ab({r: (lambda s=s: s(batch, pose, True)) for r, s in steps.items()}, 20))
+          interleaved({r: (lambda s=s: s(batch, pose, True)) for r, s in steps.items()}, 20))
 
 
 if __name__ == "__main__":
