@@ -21,7 +21,7 @@ import onnxruntime as ort
 import torch
 
 from ramvo.configs import get_config
-from ramvo.export import Deterministic, onnx_bytes
+from ramvo.export import Inference, onnx_bytes
 from ramvo.model.factory import build_model
 
 
@@ -36,7 +36,7 @@ def main(config: str = "ppo-256", threads: int = 2) -> None:
     graph = onnx_bytes(model)
     x = np.random.default_rng(0).standard_normal((1, 2, cfg.height, cfg.width), dtype=np.float32)
     with torch.no_grad():
-        ref = Deterministic(model)(torch.from_numpy(x))[0].numpy()
+        ref = Inference(model)(torch.from_numpy(x))[0].numpy()
 
     options = ort.SessionOptions()
     options.intra_op_num_threads, options.inter_op_num_threads = threads, 1

@@ -28,7 +28,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ramvo.configs import get_config
-from ramvo.export import Deterministic, OnnxModel, onnx_bytes
+from ramvo.export import Inference, OnnxModel, onnx_bytes
 from ramvo.model.factory import build_model
 from ramvo.train.step import HybridStep
 
@@ -96,7 +96,7 @@ def inductor() -> dict[str, float]:
 
     inductor_config.freezing = True
     m = model()
-    d = Deterministic(m).eval()
+    d = Inference(m).eval()
     x = torch.randn(1, 2, CFG.height, CFG.width)
     t0 = time.time()
     with torch.no_grad():
@@ -109,7 +109,7 @@ def inductor() -> dict[str, float]:
 
 
 def onednn_fusion() -> dict[str, Any]:
-    d = Deterministic(model()).eval()
+    d = Inference(model()).eval()
     x = torch.randn(1, 2, CFG.height, CFG.width)
     torch.jit.enable_onednn_fusion(True)
     try:

@@ -64,7 +64,7 @@ def main() -> None:
     def infer(m: torch.nn.Module) -> Callable[[], object]:
         def run() -> object:
             with torch.inference_mode():
-                return m(one, deterministic=True)
+                return m.infer(one)
         return run
 
     print("eager forward, batch 1 (ms):", interleaved({r: infer(m) for r, m in models.items()}, 100))

@@ -32,7 +32,7 @@ import torch
 import torch.nn as nn
 
 from ramvo.configs import get_config
-from ramvo.export import Deterministic
+from ramvo.export import Inference
 from ramvo.model.factory import build_model
 
 
@@ -115,7 +115,7 @@ def main(config: str = "ppo-256", threads: int = 2) -> None:
                      ["patches"]),
         "sensor": (Sensor(model), (pair, torch.rand(T, 2, generator=g) * 2 - 1), ["pair", "l"]),
         "core": (CoreAndHeads(model), (torch.randn(T, 512, generator=g),), ["g"]),
-        "full": (Deterministic(model), (pair,), ["pair"]),
+        "full": (Inference(model), (pair,), ["pair"]),
     }
     print(f"# {config}, batch 1, {threads} thread(s), onnxruntime {ort.__version__}; "
           "median of 200 calls per part")

@@ -353,7 +353,7 @@ def _stats() -> tuple[Any, Any]:
 
 
 def _engine(model: Any, cfg: Any, engine: str, threads: int) -> Callable[[Any], Any]:
-    """A callable ``pair -> output`` for the engine (deterministic mode)."""
+    """A callable ``pair -> output`` for the engine (the model's ``infer``: prediction's default)."""
     import torch
 
     if engine == "onnx":
@@ -368,7 +368,7 @@ def _engine(model: Any, cfg: Any, engine: str, threads: int) -> Callable[[Any], 
 
     def run(pair: Any) -> Any:
         with torch.inference_mode():
-            return model(pair, deterministic=True)
+            return model.infer(pair)
 
     return run
 

@@ -28,13 +28,13 @@ from typing import Any, Iterable, Mapping
 from ramvo.errors import ConfigError
 
 MODELS = ("ramvo", "deepvo")
-POLICIES = ("learned", "random", "center")
-FIRST_LOCATIONS = ("random", "center")
+POLICIES = ("learned", "random", "center", "spread")
+FIRST_LOCATIONS = ("random", "center", "policy")
 RL_ALGORITHMS = ("none", "reinforce", "ppo")
 INITS = ("he", "default")
 PRECISIONS = ("fp32", "bf16")
 UPPER_LIMITS = {"hidden": 65536, "glimpses": 1024, "patch": 1024, "height": 16384, "width": 16384,
-                "batch_size": 1 << 20}
+                "batch_size": 1 << 20, "rollouts": 1024, "predict_rollouts": 1024}
 """The largest value of each size field (beyond them tensors would not fit any machine)."""
 
 
@@ -66,9 +66,15 @@ class RamvoConfig:
     width: int = 1200
     """Input image width in pixels."""
     policy: str = "learned"
-    """Where glimpses 2..T look: "learned" (Gaussian locator), "random" (uniform) or "center"."""
+    """Where glimpses 2..T look: "learned" (Gaussian locator), "random" (uniform), "center", or
+    "spread" (a fixed low-discrepancy layout of T points, jittered by N(0, std_init^2) in training)."""
     first_location: str = "random"
-    """Where the first glimpse looks: "random" (uniform, as in the paper) or "center"."""
+    """Where the first glimpse looks: "random" (uniform, as in the paper), "center", or "policy"
+    (placed by the policy like the others: the learned locator reading the empty core state, or
+    the spread layout's first point)."""
+    anchored: bool = False
+    """Learned policy only: the mean of glimpse t is a per-step anchor a_t (initialised at the spread
+    layout, learned by RL) moved by a state-dependent offset, mean = tanh(atanh(a_t) + f(h))."""
     rl: str = "reinforce"
     """Policy training: "none", "reinforce" (with a baseline) or "ppo" (clipped surrogate)."""
     std_init: float = 0.17
@@ -85,6 +91,14 @@ class RamvoConfig:
     """ESP-VO (model "deepvo" only): a second head predicts the log-variance of each pose
     component and training minimises the Gaussian negative log-likelihood instead of the MSE."""
 
+    # ---- prediction ---------------------------------------------------------
+    predict_rollouts: int = 1
+    """Rollouts averaged per pair at prediction (validation, ``ramvo predict``, ONNX): each samples
+    the policy as in training, from draws fixed by ``predict_seed`` (the same for every pair, so
+    predictions are repeatable and exportable); 0 = the deterministic policy (its means)."""
+    predict_seed: int = 0
+    """Seed of the prediction rollouts' draws."""
+
     # ---- optimisation -------------------------------------------------------
     epochs: int = 400
     """Training epochs (no early stopping, no learning-rate decay)."""
@@ -100,6 +114,12 @@ class RamvoConfig:
     """Maximum global gradient norm of each optimizer step (0 = no clipping)."""
     rl_start_epoch: int = 0
     """Curriculum: epochs before this one train the supervised part only."""
+    rollouts: int = 1
+    """Sampled rollouts of each training pair (K). With K >= 2 the policy's advantage of a rollout
+    is its reward minus the mean reward of the pair's other K-1 rollouts (leave-one-out), which
+    removes how hard the pair is from the policy gradient; the pose loss averages the K."""
+    weight_decay: float = 0.0
+    """Decoupled weight decay (AdamW) of the supervised part."""
     ppo_updates: int = 20
     """PPO policy updates per supervised update (the paper's 20:1 refinement)."""
     ppo_clip: float = 0.2
@@ -110,6 +130,11 @@ class RamvoConfig:
     """Weight of the policy entropy bonus in the RL loss."""
     flip_augment: bool = False
     """Augment training pairs with horizontal flips (pose mirrored accordingly)."""
+    reverse_augment: bool = False
+    """Augment training pairs with time reversal (frames swapped, target the inverse motion)."""
+    photometric_augment: float = 0.0
+    """Strength s of a per-frame gain and offset in the z-scored images: x' = (1 + a) x + b with
+    a, b uniform in [-s, s] (0 = off); the pose label is unchanged."""
     val_every: int = 5
     """Validate every this many epochs."""
     seed: int = 0
@@ -155,12 +180,13 @@ class RamvoConfig:
         if not self.name:
             fail("name must not be empty")
         positive = ("hidden", "glimpses", "patch", "height", "width", "epochs", "batch_size",
-                    "ppo_updates", "ppo_memory", "val_every")
+                    "ppo_updates", "ppo_memory", "val_every", "rollouts")
         for key in positive:
             if getattr(self, key) < 1:
                 fail(f"{key}={getattr(self, key)} must be >= 1")
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
-                    "entropy_coef"):
+                    "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
+                    "photometric_augment"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -188,9 +214,19 @@ class RamvoConfig:
             fail("uncertainty (the ESP-VO head) exists for model 'deepvo' only")
         if self.policy == "center" and self.first_location != "center":
             fail("policy 'center' looks only at the centre: set first_location=center")
+        if self.policy == "spread" and self.first_location != "policy":
+            fail("policy 'spread' places every glimpse on its layout: set first_location=policy")
+        if self.first_location == "policy" and self.policy not in ("learned", "spread"):
+            fail(f"first_location=policy needs a policy that places glimpses (learned or spread), "
+                 f"not {self.policy!r}")
+        if self.anchored and self.policy != "learned":
+            fail("anchored is a property of the learned policy: set policy=learned or anchored=false")
+        if self.photometric_augment >= 1:
+            fail(f"photometric_augment={self.photometric_augment} must be below 1 (a gain of 0 "
+                 "would blank the frame)")
         if self.policy != "learned" and self.rl != "none":
             fail(f"policy {self.policy!r} has nothing to learn: set rl=none (or policy=learned)")
-        if self.policy == "learned" and self.glimpses == 1:
+        if self.policy == "learned" and self.glimpses == 1 and self.first_location != "policy":
             fail("policy 'learned' with glimpses=1 never uses the locator: "
                  "set glimpses >= 2 or policy=random/center with rl=none")
         if self.policy == "learned" and self.rl == "none":
@@ -303,6 +339,8 @@ PRESETS: dict[str, RamvoConfig] = {
                 glimpses=12),
         _preset("random-8", "observations table: 8 glimpses at random locations, no RL",
                 glimpses=8, policy="random", rl="none"),
+        _preset("spread-8", "observations table: 8 glimpses on a fixed spread layout (jittered in "
+                "training), no RL", glimpses=8, policy="spread", first_location="policy", rl="none"),
         _preset("ppo-256", "PPO table: 8 glimpses, PPO policy, 256 hidden units (2.97M params)",
                 hidden=256, rl="ppo"),
         _preset("ppo-512", "PPO table: 8 glimpses, PPO policy, 512 hidden units (5.92M params)",
@@ -320,6 +358,12 @@ PRESETS: dict[str, RamvoConfig] = {
                 "trained by Gaussian NLL", model="deepvo", uncertainty=True, hidden=256, glimpses=1,
                 policy="center", first_location="center", rl="none", height=180, width=600,
                 epochs=100, batch_size=8, lr=1e-4, val_every=5),
+        _preset("kitti-subset", "the bundled weights' recipe: PPO 256 with an anchored policy that "
+                "places all 8 glimpses, 2 rollouts a pair (leave-one-out advantage), 16 epochs on CPU",
+                hidden=256, rl="ppo", first_location="policy", anchored=True, std_init=0.03,
+                std_min=0.01, std_max=0.1, rollouts=2, batch_size=16, lr=3e-4, rl_lr=3e-5,
+                rl_start_epoch=4, epochs=16, flip_augment=True, photometric_augment=0.1,
+                val_every=1, num_workers=0),
         _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
                 "supervised warm-up (CPU demo on synthetic data)",
                 hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=20,

@@ -1,10 +1,12 @@
 """ONNX export, the onnxruntime engine and the fastest exact inference path.
 
-The exported graph is the whole recurrent model in deterministic mode: the
-glimpse loop unrolled (T glimpses), the learned policy taking its mean, the
-first glimpse at the centre. Input ``pair [B, 2, H, W]`` float32 (z-scored
+The exported graph is the whole recurrent model as it predicts
+(:meth:`ramvo.model.ramvo.RamVO.infer`): the glimpse loop unrolled (T glimpses
+for each of the ``predict_rollouts`` rollouts), the policy's draws fixed by
+``predict_seed`` and stored in the graph as constants, the rollouts' poses
+averaged. Input ``pair [B, 2, H, W]`` float32 (z-scored
 frames t and t+1, any batch size B); outputs ``pose [B, 6]`` and
-``locations [B, T, 2]``, and for a model with ESP-VO's uncertainty head a third,
+``locations [B, K T, 2]``, and for a model with ESP-VO's uncertainty head a third,
 ``log_var [B, 6]`` (the log-variance of the normalised pose)::
 
     from ramvo.export import export_onnx, OnnxModel, OnnxOdometry, fast_model
@@ -47,7 +49,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "InferenceOutput",
-    "Deterministic",
+    "Inference",
     "onnx_bytes",
     "export_onnx",
     "OnnxModel",
@@ -70,18 +72,18 @@ _PROTOBUF_LIMIT = 2 * 1024**3
 
 class InferenceOutput(NamedTuple):
     """What an inference engine returns: the fields of :class:`~ramvo.model.ramvo.RamvoOutput`
-    that deterministic prediction uses."""
+    that prediction uses."""
 
     pose: torch.Tensor
     """``[B, 6]`` relative pose (roll, pitch, yaw, x, y, z), in the training targets' units."""
     locations: torch.Tensor
-    """``[B, T, 2]`` where each glimpse looked, (x, y) in [-1, 1]."""
+    """``[B, K T, 2]`` where each glimpse of the K prediction rollouts looked, (x, y) in [-1, 1]."""
 
 
-class Deterministic(nn.Module):
-    """``pair [B, 2, H, W]`` -> ``(pose [B, 6], locations [B, T, 2])`` of ``model`` in
-    deterministic mode, plus ``log_var [B, 6]`` for a model with an uncertainty head:
-    the function that is exported."""
+class Inference(nn.Module):
+    """``pair [B, 2, H, W]`` -> ``(pose [B, 6], locations [B, K T, 2])`` of ``model.infer``,
+    plus ``log_var [B, 6]`` for a model with an uncertainty head: the function that is
+    exported."""
 
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
@@ -93,7 +95,7 @@ class Deterministic(nn.Module):
         if self.uncertain:
             out, log_var = self.model.forward_uncertain(pair)
             return out.pose, out.locations, log_var
-        out = self.model(pair, deterministic=True)
+        out = self.model.infer(pair)
         return out.pose, out.locations
 
 
@@ -130,7 +132,7 @@ def fused(model: nn.Module) -> nn.Module:
 
 
 def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
-    """Trace ``model`` in deterministic mode and write ONNX to ``f``.
+    """Trace ``model.infer`` and write ONNX to ``f``.
 
     The glimpse encoders are exported unfused: onnxruntime runs the grouped
     convolutions of :func:`fused` about 6 % slower than the separate ones
@@ -149,7 +151,7 @@ def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
             # the tracer warns about Python ints taken from shapes; the batch axis is
             # declared dynamic below and every other shape is fixed by the config
             warnings.simplefilter("ignore")
-            function = Deterministic(model)
+            function = Inference(model)
             torch.onnx.export(
                 function,
                 (example,),
@@ -171,7 +173,7 @@ def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
 
 
 def onnx_bytes(model: nn.Module) -> bytes:
-    """The exported ONNX graph of ``model`` (deterministic mode, dynamic batch) as bytes."""
+    """The exported ONNX graph of ``model`` (its ``infer``, dynamic batch) as bytes."""
     buf = io.BytesIO()
     _export(model, buf)
     return buf.getvalue()
@@ -212,8 +214,7 @@ def _ort() -> Any:
 
 
 class OnnxModel(nn.Module):
-    """An exported RAM-VO (or DeepVO) run by onnxruntime (CPU), called like the model in
-    deterministic mode.
+    """An exported RAM-VO (or DeepVO) run by onnxruntime (CPU), called like the model's ``infer``.
 
     ``engine(pair)`` with ``pair [B, 2, H, W]`` (a tensor or a float32 array)
     returns :class:`InferenceOutput` tensors; a graph exported from a model with
@@ -258,14 +259,14 @@ class OnnxModel(nn.Module):
         _ort()  # fail before the export when onnxruntime is missing
         return cls(onnx_bytes(model), _config_of(model), threads)
 
-    def forward(self, pair: Any, deterministic: bool = True,
-                generator: torch.Generator | None = None) -> InferenceOutput:
-        """``pair [B, 2, H, W]`` -> :class:`InferenceOutput`; only deterministic mode exists."""
-        if not deterministic:
-            raise ExportError("the ONNX model is the deterministic policy only; "
-                              "call it with deterministic=True or use the PyTorch model")
+    def forward(self, pair: Any) -> InferenceOutput:
+        """``pair [B, 2, H, W]`` -> :class:`InferenceOutput` (the exported ``infer``)."""
         pose, locations = self._run(pair)[:2]
         return InferenceOutput(torch.from_numpy(pose), torch.from_numpy(locations))
+
+    def infer(self, pair: Any) -> InferenceOutput:
+        """The same as calling the engine: what :class:`ramvo.predict.Odometry` calls."""
+        return self(pair)
 
     def forward_uncertain(self, pair: Any) -> tuple[InferenceOutput, torch.Tensor]:
         """Like :meth:`forward`, plus ESP-VO's log-variance ``[B, 6]`` of the normalised pose."""
@@ -290,7 +291,7 @@ class OnnxModel(nn.Module):
 
 
 class TorchInference(nn.Module):
-    """The PyTorch model in deterministic mode under ``torch.inference_mode``, glimpse encoders fused.
+    """The PyTorch model's ``infer`` under ``torch.inference_mode``, glimpse encoders fused.
 
     The engine used where onnxruntime is missing; returns :class:`InferenceOutput`.
     """
@@ -300,15 +301,17 @@ class TorchInference(nn.Module):
         self.cfg = _config_of(model)
         self.model = fused(model).eval()
 
-    def forward(self, pair: torch.Tensor, deterministic: bool = True,
-                generator: torch.Generator | None = None) -> InferenceOutput:
+    def forward(self, pair: torch.Tensor) -> InferenceOutput:
         with torch.inference_mode():
-            out = self.model(pair, deterministic=deterministic, generator=generator)
+            out = self.model.infer(pair)
         return InferenceOutput(out.pose, out.locations)
+
+    def infer(self, pair: torch.Tensor) -> InferenceOutput:
+        return self(pair)
 
 
 def fast_model(model: nn.Module, engine: str = "auto", threads: int | None = None) -> nn.Module:
-    """The fastest exact inference engine for ``model`` (deterministic mode).
+    """The fastest exact inference engine for ``model`` (its ``infer``).
 
     ``engine``: "onnx" (onnxruntime on the exported graph), "torch" (eager
     PyTorch under inference mode) or "auto": onnx when onnxruntime is installed
@@ -335,8 +338,8 @@ def fast_model(model: nn.Module, engine: str = "auto", threads: int | None = Non
 def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None = None,
                  batch: int = 2, seed: int = 0) -> float:
     """Largest absolute difference of ``pose`` and ``locations`` (and of ``log_var`` where
-    both have an uncertainty head) between an engine and the eager ``model``
-    (deterministic), on ``pair`` or on ``batch`` random pairs."""
+    both have an uncertainty head) between an engine and the eager ``model.infer``, on
+    ``pair`` or on ``batch`` random pairs."""
     cfg = _config_of(model)
     if pair is None:
         g = torch.Generator().manual_seed(seed)
@@ -345,8 +348,8 @@ def max_abs_diff(engine: nn.Module, model: nn.Module, pair: torch.Tensor | None 
     model.eval()
     try:
         with torch.inference_mode():
-            ref = model(pair, deterministic=True)
-            out = engine(pair, deterministic=True)
+            ref = model.infer(pair)
+            out = engine.infer(pair)
             pairs = [(out.pose, ref.pose), (out.locations, ref.locations)]
             if has_uncertainty_head(model) and has_uncertainty_head(engine):
                 pairs.append((engine.forward_uncertain(pair)[1], model.forward_uncertain(pair)[1]))
@@ -389,7 +392,8 @@ class OnnxOdometry(Odometry):
         super().__init__(model, config, image_stats, target_stats, settings, "cpu")
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu") -> "OnnxOdometry":
+    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu", rollouts: int | None = None,
+                        seed: int | None = None) -> "OnnxOdometry":
         """:meth:`ramvo.predict.Odometry.from_checkpoint` on onnxruntime (``device`` must be cpu)."""
         _cpu_only(device)  # before the (slow) load, and before asking for a GPU
-        return super().from_checkpoint(path, device)  # type: ignore[return-value]
+        return super().from_checkpoint(path, device, rollouts, seed)  # type: ignore[return-value]

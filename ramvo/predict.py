@@ -11,8 +11,10 @@ treated exactly like the training data::
     for frame in camera:                # streaming
         pose = vo.step(frame)           # current camera-to-world pose
 
-N frames give N poses; the first is the identity. The policy is deterministic
-(its mean; the first glimpse at the centre) so predictions are repeatable.
+N frames give N poses; the first is the identity. The model predicts as it was
+trained (:meth:`ramvo.model.ramvo.RamVO.infer`): the poses of ``predict_rollouts``
+sampled rollouts averaged, with draws fixed by ``predict_seed``, so predictions
+are repeatable.
 """
 
 from __future__ import annotations
@@ -82,11 +84,11 @@ def has_uncertainty_head(model: torch.nn.Module) -> bool:
 
 
 def _infer(model: torch.nn.Module, batch: torch.Tensor) -> tuple[Any, torch.Tensor | None]:
-    """The deterministic forward of a batch, and the predicted log-variance of the
-    normalised pose ``[B, 6]`` when the model has an uncertainty head (else None)."""
+    """The prediction of a batch (the model's ``infer``), and the predicted log-variance of
+    the normalised pose ``[B, 6]`` when the model has an uncertainty head (else None)."""
     if has_uncertainty_head(model):
         return model.forward_uncertain(batch)
-    return model(batch, deterministic=True), None
+    return model.infer(batch), None
 
 
 def _sigma(log_var: torch.Tensor, target_stats: TargetStats) -> np.ndarray:
@@ -125,7 +127,7 @@ def predict_dataset(
     device: torch.device | str = "cpu",
     batch_size: int = 16,
 ) -> tuple[np.ndarray, float | None]:
-    """Run ``model`` deterministically over a :class:`PairDataset`.
+    """Run ``model`` over a :class:`PairDataset` as it predicts (its ``infer``).
 
     Returns the denormalised relative vectors ``[M, 6]`` (float64) and the mean
     normalised supervised loss (None if the dataset has no targets).
@@ -182,7 +184,10 @@ class Odometry:
 
     # ------------------------------------------------------------------ load
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu") -> "Odometry":
+    def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu", rollouts: int | None = None,
+                        seed: int | None = None) -> "Odometry":
+        """Load a checkpoint (a path or a bundled name); ``rollouts`` and ``seed`` replace its
+        ``predict_rollouts`` and ``predict_seed`` (how :meth:`predict` samples the policy)."""
         from .model.factory import build_model
         from .train.checkpoint import load_checkpoint
 
@@ -193,6 +198,12 @@ class Odometry:
             config = RamvoConfig.from_dict(state["config"])
         except Exception as exc:  # noqa: BLE001 - any config problem is a bad checkpoint
             raise CheckpointError(f"checkpoint {path} holds an invalid config: {exc}") from None
+        changes = {k: v for k, v in (("predict_rollouts", rollouts), ("predict_seed", seed)) if v is not None}
+        if changes:
+            try:
+                config = config.replace(**changes)
+            except Exception as exc:  # noqa: BLE001 - a ConfigError names the value
+                raise PredictError(str(exc)) from None
         model = build_model(config)
         try:
             model.load_state_dict(state["model"], strict=True)
@@ -215,8 +226,9 @@ class Odometry:
         )
 
     @classmethod
-    def from_pretrained(cls, name: str = "kitti-subset", device: str = "cpu") -> "Odometry":
-        return cls.from_checkpoint(pretrained_path(name), device)
+    def from_pretrained(cls, name: str = "kitti-subset", device: str = "cpu", rollouts: int | None = None,
+                        seed: int | None = None) -> "Odometry":
+        return cls.from_checkpoint(pretrained_path(name), device, rollouts, seed)
 
     # ------------------------------------------------------------- internals
     def _prepare(self, frame: np.ndarray | str | os.PathLike[str], index: int) -> np.ndarray:
@@ -262,9 +274,8 @@ class Odometry:
         total: int | None = None,
     ) -> Prediction:
         """Poses for a whole sequence of frames (paths or arrays); see :class:`Prediction`."""
-        from tqdm import tqdm
-
         from .geometry import integrate
+        from .progress import progress_bar
 
         self.reset()
         vectors: list[np.ndarray] = []
@@ -273,7 +284,7 @@ class Odometry:
         pending: list[np.ndarray] = []
         prev: np.ndarray | None = None
         n = 0
-        bar = tqdm(total=total, disable=not progress, unit="frame", desc="predict")
+        bar = progress_bar(total=total, disable=not progress, unit="frame", desc="predict")
         with bar:
             for i, frame in enumerate(frames):
                 cur = self._prepare(frame, i)

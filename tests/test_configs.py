@@ -13,8 +13,8 @@ import pytest
 from ramvo.configs import PRESETS, RamvoConfig, field_names, get_config, parse_override
 from ramvo.errors import ConfigError
 
-NAMES = ["center-1", "random-1", "glimpses-4", "glimpses-8", "glimpses-12", "random-8",
-         "ppo-256", "ppo-512", "ppo-1024", "deepvo", "deepvo-small", "espvo-small", "demo"]
+NAMES = ["center-1", "random-1", "glimpses-4", "glimpses-8", "glimpses-12", "random-8", "spread-8",
+         "ppo-256", "ppo-512", "ppo-1024", "deepvo", "deepvo-small", "espvo-small", "kitti-subset", "demo"]
 
 
 def test_defaults_are_the_papers_hyper_parameters():
@@ -38,6 +38,8 @@ def test_presets():
     assert [PRESETS[f"glimpses-{t}"].glimpses for t in (4, 8, 12)] == [4, 8, 12]
     assert all(PRESETS[f"glimpses-{t}"].rl == "reinforce" for t in (4, 8, 12))
     assert (PRESETS["random-8"].policy, PRESETS["random-8"].rl) == ("random", "none")
+    spread = PRESETS["spread-8"]
+    assert (spread.glimpses, spread.policy, spread.first_location, spread.rl) == (8, "spread", "policy", "none")
     for h in (256, 512, 1024):
         p = PRESETS[f"ppo-{h}"]
         assert (p.hidden, p.rl, p.glimpses, p.policy) == (h, "ppo", 8, "learned")
@@ -118,6 +120,12 @@ def test_malformed_override():
     ({"lr": 0.0}, "lr"),
     ({"hidden": "big"}, "hidden"),
     ({"flip_augment": 1}, "flip_augment"),
+    ({"policy": "spread", "rl": "none"}, "first_location=policy"),
+    ({"policy": "random", "first_location": "policy", "rl": "none"}, "first_location=policy"),
+    ({"anchored": True, "policy": "random", "rl": "none"}, "anchored"),
+    ({"rollouts": 0}, "rollouts"),
+    ({"predict_rollouts": -1}, "predict_rollouts"),
+    ({"photometric_augment": 1.0}, "photometric_augment"),
 ])
 def test_validation(changes, match):
     with pytest.raises(ConfigError, match=match):

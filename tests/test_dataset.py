@@ -75,6 +75,47 @@ def test_batch_equals_collated_items_flips_included(seqs: list[CachedSequence]) 
         ds.batch(indices, out=torch.zeros(3, 2, H, W))
 
 
+def test_time_reversal_swaps_the_frames_and_inverts_the_motion(seqs: list[CachedSequence]) -> None:
+    from ramvo.geometry import invert, pose_to_vector, vector_to_pose
+
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, reverse=True)
+    forward_pair, forward_target = ds.item(5)
+    back_pair, back_target = ds.item(5, reversed=True)
+    assert torch.equal(back_pair, forward_pair.flip(0))
+    raw = relative_targets(seqs[1].poses)[1]
+    inverse = pose_to_vector(invert(vector_to_pose(raw)))
+    np.testing.assert_allclose(ds.raw_target(5, reversed=True), inverse, atol=1e-12)
+    # composing the motion and its reversal is the identity
+    np.testing.assert_allclose(vector_to_pose(raw) @ vector_to_pose(inverse), np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(back_target.numpy(), target_stats.normalize(inverse), rtol=1e-5, atol=1e-5)
+    # flipped and reversed: the mirrored inverse
+    np.testing.assert_allclose(ds.raw_target(5, flipped=True, reversed=True), inverse * FLIP_SIGNS, atol=1e-12)
+    torch.manual_seed(3)
+    drawn = [ds._draw()[1] for _ in range(200)]
+    assert 60 < sum(drawn) < 140
+
+
+def test_photometric_changes_each_frame_and_not_the_label(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, photometric=0.2)
+    plain, target = ds.item(2)
+    jitter = np.array([[0.1, -0.2], [-0.05, 0.15]])  # (gain - 1, offset) of each frame
+    changed, same_target = ds.item(2, photometric=jitter)
+    for f in range(2):
+        np.testing.assert_allclose(changed[f].numpy(), plain[f].numpy() * (1 + jitter[f, 0]) + jitter[f, 1],
+                                   rtol=1e-5, atol=1e-5)
+    assert torch.equal(target, same_target)
+    torch.manual_seed(0)
+    draws = np.stack([ds._draw()[2] for _ in range(100)])
+    assert draws.shape == (100, 2, 2) and np.abs(draws).max() <= 0.2
+    torch.manual_seed(7)  # batch() draws the same augmentation as the items, in the same order
+    items = torch.utils.data.default_collate([ds[i] for i in (0, 3, 5)])
+    torch.manual_seed(7)
+    pairs, targets = ds.batch([0, 3, 5])
+    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+
+
 def test_no_pair_straddles_a_border(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs)
     ds = PairDataset(seqs, image_stats, target_stats)
@@ -212,11 +253,15 @@ def test_split_presets() -> None:
     assert subset.sequences == ["00", "02", "05", "07"]
     subset.train.append("99")
     assert get_split("shared-subset").train == ["00", "02", "05"]
-    assert set(SPLITS) == {"paper", "shared-subset", "synthetic"}
+    assert set(SPLITS) == {"paper", "shared-subset", "synthetic", "loo-00", "loo-02", "loo-05", "loo-07"}
+    for out in ("00", "02", "05", "07"):  # leave one sequence of the shared subset out
+        loo = get_split(f"loo-{out}")
+        assert loo.val == loo.test == [out] and sorted(loo.train + [out]) == ["00", "02", "05", "07"]
 
 
 def test_split_errors(tmp_path: Path) -> None:
-    with pytest.raises(DataError, match="unknown split 'nope'; choose one of paper, shared-subset, synthetic"):
+    with pytest.raises(DataError, match="unknown split 'nope'; choose one of paper, shared-subset, loo-00, "
+                                        "loo-02, loo-05, loo-07, synthetic"):
         get_split("nope")
     with pytest.raises(DataError, match="give its root"):
         get_split("synthetic")

@@ -89,7 +89,7 @@ def test_onnx_equals_torch_on_real_frames(odometries: tuple):
     pair = np.stack([vo._prepare(p, i) for i, p in enumerate(paths)])[None]
     x = torch.from_numpy(pair)
     with torch.no_grad():
-        ref = vo.model(x, deterministic=True)
+        ref = vo.model.infer(x)
     out = onnx_vo.model(x)
     np.testing.assert_allclose(out.pose.numpy(), ref.pose.numpy(), atol=1e-4)
     np.testing.assert_allclose(out.locations.numpy(), ref.locations.numpy(), atol=1e-4)
@@ -113,8 +113,6 @@ def test_onnx_model_has_a_dynamic_batch_and_checks_its_input(exported: tuple):
     assert isinstance(engine(x.numpy()).pose, torch.Tensor)  # arrays are accepted too
     with pytest.raises(ExportError, match=r"\[B, 2, 96, 320\]"):
         engine(torch.randn(1, 2, 90, 320))
-    with pytest.raises(ExportError, match="deterministic"):
-        engine(x, deterministic=False)
 
 
 @pytest.mark.parametrize("name", ["random-8", "center-1"])
@@ -171,7 +169,7 @@ def test_cli_export_and_reload(checkpoint: Path, tmp_path: Path, capsys: pytest.
     x = torch.randn(3, 2, vo.config.height, vo.config.width)
     pose, locations = session.run(None, {"pair": x.numpy()})
     with torch.no_grad():
-        ref = vo.model(x, deterministic=True)
+        ref = vo.model.infer(x)
     np.testing.assert_allclose(pose, ref.pose.numpy(), atol=1e-4)
     np.testing.assert_allclose(locations, ref.locations.numpy(), atol=1e-4)
 
@@ -207,3 +205,48 @@ def test_cli_predict_with_the_onnx_engine(checkpoint: Path, tmp_path: Path):
     a, b = read_kitti(outs["torch"]), read_kitti(outs["onnx"])
     assert a.shape == b.shape == (5, 4, 4)
     np.testing.assert_allclose(b, a, atol=1e-4)
+
+
+@pytest.mark.parametrize("extra", [["predict_rollouts=3", "predict_seed=4"],
+                                   ["first_location=policy", "anchored=true", "predict_rollouts=2"]])
+def test_onnx_runs_the_seeded_rollouts_of_prediction(extra: list[str]):
+    """The exported graph averages the same seeded rollouts as ``infer``, to 1e-4."""
+    cfg = get_config("ppo-256", ["height=64", "width=160", "hidden=16", "glimpses=3", *extra])
+    model = RamVO(cfg).eval()
+    engine = OnnxModel.from_model(model)
+    x = torch.randn(3, 2, 64, 160)
+    out = engine(x)
+    k = cfg.predict_rollouts
+    assert out.locations.shape == (3, k * 3, 2)
+    assert max_abs_diff(engine, model, x) < 1e-4
+    with torch.no_grad():
+        assert not torch.allclose(model(x, deterministic=True).pose, out.pose, atol=1e-4)
+
+
+def test_cli_predict_takes_the_rollouts(checkpoint: Path, tmp_path: Path, capsys: pytest.CaptureFixture):
+    """--rollouts and --seed replace the checkpoint's prediction settings, on both engines."""
+    import cv2
+
+    from ramvo.trajectory import read_kitti
+
+    rng = np.random.default_rng(0)
+    images = tmp_path / "frames"
+    images.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(images / f"{i:06d}.png"), rng.integers(0, 256, (120, 400), dtype=np.uint8))
+
+    def predict(*extra: str) -> np.ndarray:
+        out = tmp_path / f"traj{len(list(tmp_path.glob('traj*')))}.txt"
+        assert main(["predict", "--checkpoint", str(checkpoint), "--images", str(images), "--out", str(out),
+                     "--no-progress", *extra]) == 0
+        return read_kitti(out)
+
+    default, again = predict(), predict()
+    np.testing.assert_array_equal(default, again)  # the draws come from a seed
+    means, three = predict("--rollouts", "0"), predict("--rollouts", "3", "--seed", "1")
+    assert not np.allclose(means, default) and not np.allclose(three, default)
+    np.testing.assert_allclose(predict("--rollouts", "3", "--seed", "1", "--engine", "onnx"), three, atol=1e-4)
+    capsys.readouterr()
+    assert main(["predict", "--checkpoint", str(checkpoint), "--images", str(images), "--out",
+                 str(tmp_path / "x.txt"), "--rollouts", "-1"]) != 0
+    assert "--rollouts" in capsys.readouterr().err

@@ -34,3 +34,24 @@ def test_atomic_open_leaves_the_old_file_when_the_writer_fails(tmp_path):
             fh.write("half")
             raise ValueError("interrupted")
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["t.txt"]
+
+
+def test_progress_in_a_log_is_a_few_lines():
+    """Off a terminal, progress is one line every 10 % (not a carriage-return bar)."""
+    import io
+
+    from ramvo.progress import LineProgress, progress_bar
+
+    out = io.StringIO()
+    bar = progress_bar(total=160, desc="predict", unit="frame", file=out)
+    assert isinstance(bar, LineProgress)
+    with bar:
+        for _ in range(160):
+            bar.update(1)
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue() and 9 <= len(lines) <= 11
+    assert lines[-1].startswith("predict: 160/160 frame (100 %)")
+    quiet = io.StringIO()
+    with progress_bar(total=10, file=quiet, disable=True) as bar:
+        bar.update(10)
+    assert quiet.getvalue() == ""

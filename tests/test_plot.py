@@ -114,6 +114,14 @@ def test_plot_training_with_curriculum_and_long_sequences(tmp_path):
         history.append(record)
     plot_training(history, tmp_path / "c.png", title="synthetic history")
     _png(tmp_path / "c.png")
+    for e, record in enumerate(history, 1):  # the policy diagnostics add a third row of panels
+        record.update(reward_std_between=0.2, reward_std_within=0.01 * e, policy_mean_spread=0.001 * e,
+                      advantage_std=0.02, critic_corr=0.1, ppo_clip_fraction=0.05 if e > 4 else None)
+    plot_training(history, tmp_path / "d.png")
+    from PIL import Image
+
+    with Image.open(tmp_path / "c.png") as two_rows, Image.open(tmp_path / "d.png") as three_rows:
+        assert three_rows.size[1] > 1.4 * two_rows.size[1]
     with pytest.raises(PlotError, match="empty"):
         plot_training([], tmp_path / "x.png")
 

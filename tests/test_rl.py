@@ -70,7 +70,7 @@ def test_ppo_refine_raises_probability_of_good_actions():
     def dist(states):
         return torch.distributions.Independent(torch.distributions.Normal(mean.expand(len(states), 2), 0.3), 1)
 
-    def evaluate(states, actions):
+    def evaluate(states, actions, steps):
         d = dist(states)
         return d.log_prob(actions), d.entropy(), torch.zeros(len(states))
 

@@ -304,6 +304,10 @@ class DeepVO(nn.Module):
         """
         return self._output(self.head(self._top_states(pair)))
 
+    def infer(self, pair: torch.Tensor) -> RamvoOutput:
+        """Prediction (the same as :meth:`forward`: DeepVO draws no random numbers)."""
+        return self(pair)
+
     def forward_uncertain(self, pair: torch.Tensor) -> tuple[RamvoOutput, torch.Tensor]:
         """Like :meth:`forward`, plus the ESP-VO log-variance ``[B, 6]`` of each pose component."""
         if self.log_var_head is None:

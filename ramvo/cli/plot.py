@@ -145,8 +145,8 @@ def _glimpses(args: argparse.Namespace) -> None:
         if zoom > 1:
             frame = np.kron(frame, np.ones((zoom, zoom), dtype=frame.dtype))
         plot_glimpses(frame, pred.locations[i], out, patch=cfg.patch * zoom, scales=cfg.scales,
-                      title=f"{name}: frame {k + i} (pair {k + i}, {k + i + 1}), {cfg.glimpses} glimpses "
-                            f"of {sizes} px")
+                      title=f"{name}: frame {k + i} (pair {k + i}, {k + i + 1}), {len(pred.locations[i])} "
+                            f"glimpses of {sizes} px")
 
     draw(0, Path(args.out))
     if args.gif:
@@ -187,14 +187,17 @@ def _heatmap(args: argparse.Namespace) -> None:
     assert pred.locations is not None
     cfg = vo.config
     pairs = pred.locations.shape[0]
-    if cfg.glimpses > 1:
-        first = "random" if cfg.first_location == "random" else "centre"
-        what = (f"glimpses 2-{cfg.glimpses} over {pairs} pairs (policy {cfg.policy}; the first glimpse, "
-                f"{first} in training, is left out)")
+    placed = cfg.first_location == "policy"  # the policy places the first glimpse too
+    rollouts = pred.locations.shape[1] // max(1, cfg.glimpses)
+    of = f" x {rollouts} rollouts" if rollouts > 1 else ""
+    if placed or cfg.glimpses == 1:
+        what = f"all {cfg.glimpses} glimpses{of} over {pairs} pairs (policy {cfg.policy})"
     else:
-        what = f"the single glimpse of {pairs} pairs (first location {cfg.first_location}, centre at inference)"
+        what = (f"glimpses 2-{cfg.glimpses}{of} over {pairs} pairs (policy {cfg.policy}; the first glimpse, "
+                f"{cfg.first_location}, is left out)")
     plot_heatmap(pred.locations, cfg.height, cfg.width, args.out, background=_model_frame(frames[0], vo),
-                 title=f"{Path(args.images).name}: {what}")
+                 title=f"{Path(args.images).name}: {what}", glimpses=cfg.glimpses,
+                 skip_first=not placed and cfg.glimpses > 1)
 
 
 # ---------------------------------------------------------------- other figures

@@ -20,6 +20,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also write the predicted standard deviation of each frame-to-frame pose "
                         "component (CSV; models with an uncertainty head, e.g. espvo-small)")
     p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--rollouts", type=int, default=None, metavar="K",
+                   help="sampled rollouts averaged per pair (0: the policy's means; default: the "
+                        "checkpoint's predict_rollouts)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the rollouts' draws (default: the checkpoint's predict_seed)")
     p.add_argument("--engine", choices=["torch", "onnx"], default="torch")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true")
@@ -37,6 +42,10 @@ def run(args: argparse.Namespace) -> int:
     sig = check_output_path(args.sigma_out, "uncertainty file") if args.sigma_out else None
     if args.batch_size < 1:
         raise PredictError("--batch-size must be at least 1")
+    if args.rollouts is not None and not 0 <= args.rollouts <= 1024:
+        raise PredictError(f"--rollouts must be between 0 and 1024 (got {args.rollouts})")
+    if args.seed is not None and args.seed < 0:
+        raise PredictError(f"--seed must be at least 0 (got {args.seed})")
 
     # the input is checked before the (slow) model load
     frames = None
@@ -59,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "onnx":
         from ramvo.export import OnnxOdometry
 
-        vo = OnnxOdometry.from_checkpoint(args.checkpoint, device=args.device)
+        vo = OnnxOdometry.from_checkpoint(args.checkpoint, device=args.device, rollouts=args.rollouts,
+                                          seed=args.seed)
     else:
-        vo = Odometry.from_checkpoint(args.checkpoint, device=args.device)
+        vo = Odometry.from_checkpoint(args.checkpoint, device=args.device, rollouts=args.rollouts,
+                                      seed=args.seed)
     if sig is not None and not vo.has_uncertainty:
         raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty "
                            "(train a config with uncertainty=true, e.g. espvo-small)")

@@ -42,6 +42,7 @@ import os
 import shutil
 import sys
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -271,6 +272,16 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
+def _in_worker_bootstrap() -> bool:
+    """Whether this process is a pool worker still importing its parent's main script (the
+    script had no ``if __name__ == "__main__":`` guard, so its top level runs again here)."""
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
+
+
+_GUARD_HINT = ("a script that builds caches with workers > 1 must keep its code under "
+               "`if __name__ == \"__main__\":` (the worker processes import it), or pass workers=1")
+
+
 def _process_chunk(
     frames_path: str, index: int, start: int, paths: list[str], settings: PreprocessSettings
 ) -> tuple[int, list[tuple[int, int]]]:
@@ -359,7 +370,9 @@ class CacheBuilder:
             for name in names:
                 cached = builder.build(name)
 
-    With ``workers=1`` the frames are processed in this process.
+    With ``workers=1`` the frames are processed in this process. A script without an
+    ``if __name__ == "__main__":`` guard gets a :class:`CacheError` saying so, not a hang
+    (the workers re-import the script).
     """
 
     def __init__(
@@ -391,6 +404,8 @@ class CacheBuilder:
 
     def build(self, name: str) -> CachedSequence:
         """Reuse, finish or build the cache of sequence ``name`` (see :func:`build_cache`)."""
+        if _in_worker_bootstrap():  # the caller's script runs again inside a worker: stop it
+            raise CacheError(_GUARD_HINT)  # here, before it waits on the lock its parent holds
         settings = self.settings
         seq = read_sequence(self.root, name)
         base = self._base(seq)
@@ -420,10 +435,10 @@ class CacheBuilder:
                 for i in sorted(todo)
             ]
 
-            from tqdm import tqdm
+            from ..progress import progress_bar
 
-            with tqdm(total=n, initial=already, unit="frame", desc=f"sequence {name}", file=sys.stderr,
-                      disable=not self.progress, dynamic_ncols=True) as bar:
+            with progress_bar(total=n, initial=already, unit="frame", desc=f"sequence {name}",
+                              disable=not self.progress) as bar:
 
                 def on_done(index: int, sizes: list[tuple[int, int]]) -> None:
                     state["done"][str(index)] = keys[index]
@@ -500,7 +515,10 @@ class CacheBuilder:
                     pending.add(self._pool.submit(_process_chunk, *queue.pop(0)))
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    on_done(*fut.result())
+                    try:
+                        on_done(*fut.result())
+                    except BrokenProcessPool:
+                        raise CacheError(f"the cache's worker processes stopped: {_GUARD_HINT}") from None
         except BaseException:
             for fut in pending:
                 fut.cancel()

@@ -23,6 +23,17 @@ the image horizontally by ``2 cx - (W - 1)`` pixels: about -24.8 pixels at
 centres at integers, ``cx`` scaled to the cached resolution), with linear
 interpolation for the fractional part. Columns that come from outside the
 source image are 0 after z-scoring (the mean intensity).
+
+Time reversal and photometric augmentation
+------------------------------------------
+With ``reverse=True`` each item is played backwards with probability 1/2: the
+frames swap and the target becomes the inverse motion ``T^-1`` (exact; with a
+flip too, the mirrored inverse, since ``M T^-1 M = (M T M)^-1``). With
+``photometric=s > 0`` each frame of an item gets its own gain and offset in
+z-scored units, ``x' = (1 + a) x + b`` with ``a, b`` uniform in ``[-s, s]``
+(an exposure change between the frames, as in KITTI); the label is unchanged.
+The draws of an item come in a fixed order (flip, reversal, photometric), each
+only when its augmentation is on.
 """
 
 from __future__ import annotations
@@ -38,6 +49,7 @@ from torch.utils.data import Dataset
 from ..errors import DataError
 from .cache import CachedSequence
 from .preprocess import ImageStats, normalize
+from ..geometry import invert, pose_to_vector, vector_to_pose
 from .targets import TargetStats, relative_targets
 
 logger = logging.getLogger(__name__)
@@ -78,6 +90,8 @@ class PairDataset(Dataset):
             which case sequences may lack poses and targets are zeros
             (``has_targets`` is False).
         flip: mirror each item with probability 1/2 (training augmentation).
+        reverse: play each item backwards with probability 1/2 (training augmentation).
+        photometric: strength of the per-frame gain and offset (0 = off).
     """
 
     def __init__(
@@ -86,6 +100,8 @@ class PairDataset(Dataset):
         image_stats: ImageStats,
         target_stats: TargetStats | None,
         flip: bool = False,
+        reverse: bool = False,
+        photometric: float = 0.0,
     ) -> None:
         if not sequences:
             raise DataError("a pair dataset needs at least one sequence")
@@ -93,6 +109,8 @@ class PairDataset(Dataset):
         self.image_stats = image_stats
         self.target_stats = target_stats
         self.flip = flip
+        self.reverse = reverse
+        self.photometric = float(photometric)
         self.has_targets = target_stats is not None
         for seq in self.sequences:
             if len(seq) < 2:
@@ -109,6 +127,10 @@ class PairDataset(Dataset):
             relative_targets(s.poses) if self.has_targets and s.poses is not None else None
             for s in self.sequences
         ]
+        self._reversed_targets = [
+            pose_to_vector(invert(vector_to_pose(raw))) if raw is not None and reverse else None
+            for raw in self._raw_targets
+        ]
 
     def __len__(self) -> int:
         return int(self._starts[-1])
@@ -123,31 +145,61 @@ class PairDataset(Dataset):
         k = int(np.searchsorted(self._starts, index, side="right")) - 1
         return k, int(index - self._starts[k])
 
-    def raw_target(self, index: int, flipped: bool = False) -> np.ndarray:
+    def raw_target(self, index: int, flipped: bool = False, reversed: bool = False) -> np.ndarray:
         """Unnormalised target ``[6]`` float64 of pair ``index`` (zeros without targets)."""
         k, t = self.locate(index)
         raw = self._raw_targets[k]
         if raw is None:
             return np.zeros(6)
-        return raw[t] * FLIP_SIGNS if flipped else raw[t].copy()
+        if reversed:
+            inverse = self._reversed_targets[k]
+            v = inverse[t] if inverse is not None else pose_to_vector(invert(vector_to_pose(raw[t])))
+        else:
+            v = raw[t]
+        return v * FLIP_SIGNS if flipped else v.copy()
 
-    def item(self, index: int, flipped: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Pair ``index``, mirrored if ``flipped``: ``(float32 [2, H, W], float32 [6])``."""
+    def item(self, index: int, flipped: bool = False, reversed: bool = False,
+             photometric: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Pair ``index``, mirrored if ``flipped``, backwards if ``reversed``, with per-frame
+        ``photometric [2, 2]`` (gain - 1, offset) rows: ``(float32 [2, H, W], float32 [6])``."""
         k, t = self.locate(index)
-        seq = self.sequences[k]
-        pair = normalize(seq.frames[t : t + 2], self.image_stats)
-        if flipped:
-            pair = mirror_frames(pair, seq.principal_point_x())
-        target = self.raw_target(index, flipped)
-        if self.target_stats is not None:
-            target = self.target_stats.normalize(target)
+        h, w = self.sequences[k].frames.shape[1:3]
+        pair = np.empty((2, h, w), dtype=np.float32)
+        target = self._fill(index, flipped, reversed, photometric, pair)
         return torch.from_numpy(pair), torch.from_numpy(target.astype(np.float32))
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.item(index, self._draw_flip())
+    def _fill(self, index: int, flipped: bool, reversed: bool, photometric: np.ndarray | None,
+              out: np.ndarray, scratch: np.ndarray | None = None) -> np.ndarray:
+        """Write pair ``index`` (augmented) into ``out [2, H, W]``; return its (normalised) target."""
+        k, t = self.locate(index)
+        seq = self.sequences[k]
+        frames = seq.frames[t : t + 2]
+        if reversed:
+            frames = frames[::-1]
+        if flipped:
+            scratch = np.empty_like(out) if scratch is None else scratch
+            normalize(frames, self.image_stats, out=scratch)
+            mirror_frames(scratch, seq.principal_point_x(), out=out)
+        else:
+            normalize(frames, self.image_stats, out=out)
+        if photometric is not None:
+            for f in range(2):
+                out[f] *= np.float32(1.0 + photometric[f, 0])
+                out[f] += np.float32(photometric[f, 1])
+        target = self.raw_target(index, flipped, reversed)
+        return self.target_stats.normalize(target) if self.target_stats is not None else target
 
-    def _draw_flip(self) -> bool:
-        return self.flip and bool(torch.rand(()) < 0.5)
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.item(index, *self._draw())
+
+    def _draw(self) -> tuple[bool, bool, np.ndarray | None]:
+        """This item's augmentation: (flip, reverse, photometric ``[2, 2]`` or None)."""
+        flipped = self.flip and bool(torch.rand(()) < 0.5)
+        reversed = self.reverse and bool(torch.rand(()) < 0.5)
+        photometric = None
+        if self.photometric > 0:
+            photometric = ((torch.rand(2, 2, dtype=torch.float64) * 2 - 1) * self.photometric).numpy()
+        return flipped, reversed, photometric
 
     def batch(self, indices: Sequence[int], out: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Items ``indices`` stacked: ``(float32 [B, 2, H, W], float32 [B, 6])``.
@@ -168,19 +220,12 @@ class PairDataset(Dataset):
         scratch = np.empty((2, h, w), dtype=np.float32) if self.flip else None
         targets = np.empty((len(indices), 6), dtype=np.float32)
         for b, index in enumerate(indices):
-            flipped = self._draw_flip()
-            k, t = self.locate(index)
-            seq = self.sequences[k]
+            aug = self._draw()
+            seq = self.sequences[self.locate(index)[0]]
             if seq.frames.shape[1:3] != (h, w):
                 raise DataError(f"sequence {seq.name} is cached at {seq.frames.shape[2]}x{seq.frames.shape[1]}, "
                                 f"not {w}x{h} like the rest of the batch; rebuild its cache")
-            if flipped:
-                normalize(seq.frames[t : t + 2], self.image_stats, out=scratch)
-                mirror_frames(scratch, seq.principal_point_x(), out=pairs[b])
-            else:
-                normalize(seq.frames[t : t + 2], self.image_stats, out=pairs[b])
-            target = self.raw_target(index, flipped)
-            targets[b] = self.target_stats.normalize(target) if self.target_stats is not None else target
+            targets[b] = self._fill(index, *aug, pairs[b], scratch)
         return torch.from_numpy(pairs), torch.from_numpy(targets)
 
 

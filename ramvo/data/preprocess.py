@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -155,7 +156,9 @@ def load_gray(path: str | os.PathLike[str]) -> np.ndarray:
     return img
 
 
-_CLAHE: dict[tuple[float, int], Any] = {}
+_LOCAL = threading.local()
+"""Per-thread CLAHE objects: an OpenCV CLAHE keeps scratch buffers and must not be shared
+between threads (the cache builds frames in a thread pool)."""
 
 
 def to_gray(frame: np.ndarray | str | os.PathLike[str], where: str = "") -> np.ndarray:
@@ -177,10 +180,13 @@ def to_gray(frame: np.ndarray | str | os.PathLike[str], where: str = "") -> np.n
 
 
 def _clahe(clip: float, tiles: int) -> Any:
+    cache = getattr(_LOCAL, "clahe", None)
+    if cache is None:
+        cache = _LOCAL.clahe = {}
     key = (clip, tiles)
-    if key not in _CLAHE:
-        _CLAHE[key] = cv2.createCLAHE(clipLimit=clip, tileGridSize=(tiles, tiles))
-    return _CLAHE[key]
+    if key not in cache:
+        cache[key] = cv2.createCLAHE(clipLimit=clip, tileGridSize=(tiles, tiles))
+    return cache[key]
 
 
 def preprocess(gray: np.ndarray, settings: PreprocessSettings = PreprocessSettings()) -> np.ndarray:

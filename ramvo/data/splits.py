@@ -4,6 +4,9 @@
   10; test 03, 07): 18,990 training pairs (18,997 frames) of full KITTI.
 * ``shared-subset``: the short excerpt of KITTI shipped with the project
   (train 00, 02, 05; validation and test 07).
+* ``loo-XX`` (XX one of 00, 02, 05, 07): leave one sequence of the shared
+  subset out: train on the other three, validate and test on XX. Recipes are
+  chosen by the mean over the four folds, never by one drive.
 * ``synthetic``: derived from the folder: every sequence but the
   highest-numbered trains, the highest-numbered validates and tests.
 """
@@ -34,10 +37,15 @@ class Split:
         return list(dict.fromkeys([*self.train, *self.val, *self.test]))
 
 
+SHARED_SUBSET = ("00", "02", "05", "07")
+"""The sequences of the KITTI excerpt shipped beside the project."""
+
 #: The presets; None marks a split derived from the dataset folder by :func:`get_split`.
 SPLITS: dict[str, Split | None] = {
     "paper": Split("paper", ["00", "02", "04", "05", "06", "08", "09"], ["10"], ["03", "07"]),
     "shared-subset": Split("shared-subset", ["00", "02", "05"], ["07"], ["07"]),
+    **{f"loo-{out}": Split(f"loo-{out}", [s for s in SHARED_SUBSET if s != out], [out], [out])
+       for out in SHARED_SUBSET},
     "synthetic": None,
 }
 

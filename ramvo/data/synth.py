@@ -20,8 +20,8 @@ from __future__ import annotations
 import logging
 import os
 import re
-import sys
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -248,7 +248,7 @@ def _mp_context():  # type: ignore[no-untyped-def]
 
 
 def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, progress: bool) -> Path:
-    from tqdm import tqdm
+    from ..progress import progress_bar
 
     from ramvo.trajectory import write_kitti
 
@@ -272,7 +272,7 @@ def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, pro
         (k, plan.poses[k], float(plan.exposure[k]), tuple(int(o) for o in plan.noise_offsets[k]), str(image_dir / f"{k:06d}.png"))
         for k in range(n)
     ]
-    bar = tqdm(total=n, desc=f"synth {plan.name}", unit="frame", file=sys.stderr, disable=not progress, leave=False)
+    bar = progress_bar(total=n, desc=f"synth {plan.name}", unit="frame", disable=not progress, leave=False)
     try:
         if workers <= 1:
             _WORKER["renderer"] = renderer
@@ -280,11 +280,18 @@ def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, pro
                 _render_job(job)
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(
-                workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(renderer,)
-            ) as pool:
-                for _ in pool.map(_render_job, jobs, chunksize=4):
-                    bar.update(1)
+            try:
+                with ProcessPoolExecutor(
+                    workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(renderer,)
+                ) as pool:
+                    for _ in pool.map(_render_job, jobs, chunksize=4):
+                        bar.update(1)
+            except (BrokenProcessPool, BrokenPipeError):
+                raise SynthError(
+                    f"the {workers} render worker processes stopped before they started: a script that "
+                    "calls synthesize with workers > 1 must keep its code under "
+                    "`if __name__ == \"__main__\":` (the workers import it), or pass workers=1"
+                ) from None
     finally:
         bar.close()
         _WORKER.clear()

@@ -62,7 +62,7 @@ def _traced(cfg: RamvoConfig) -> tuple[dict[str, int], dict[str, int]]:
                 module.register_forward_hook(hook_for(part))
     pair = torch.zeros(1, 2, cfg.height, cfg.width, device="meta")
     with torch.no_grad():
-        model(pair, deterministic=True)
+        model.infer(pair)
     return macs, weights
 
 

@@ -68,25 +68,26 @@ class GlimpseSensor(nn.Module):
         self.register_buffer("offsets", offsets, persistent=False)
 
     def window(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
-        """The largest patch ``[B, C, S, S]`` centred at ``l [B, 2]``, zero outside the image.
+        """The largest patch ``[N, C, S, S]`` centred at ``l [N, 2]``, zero outside the image.
 
-        Reads the unpadded pair ``[B, C, H, W]``: the patch's rows and columns
+        ``N`` is a multiple ``K B`` of the pairs ``[B, C, H, W]``: rows
+        ``b K .. b K + K - 1`` of ``l`` look at pair ``b`` (K rollouts of each pair, the
+        pair itself never copied). Reads the unpadded pair: the patch's rows and columns
         are clamped into the image for one gather over the whole batch, and the
         pixels whose row or column falls outside are then set to zero.
         """
-        height, width = pair.shape[-2], pair.shape[-1]
+        B, C, height, width = pair.shape
         S = self.sizes[-1]
         l = l.detach().clamp(-1.0, 1.0)  # a centre outside the image is moved onto its edge
-        centre = location_to_pixels(l, height, width, round=True)  # [B, 2] (col, row)
-        rows = centre[:, 1:2] + self.offsets  # [B, S] rows of the image, may fall outside it
-        cols = centre[:, 0:1] + self.offsets  # [B, S]
+        centre = location_to_pixels(l, height, width, round=True)  # [N, 2] (col, row)
+        rows = centre[:, 1:2] + self.offsets  # [N, S] rows of the image, may fall outside it
+        cols = centre[:, 0:1] + self.offsets  # [N, S]
         inside = (((rows >= 0) & (rows < height))[:, :, None]
-                  & ((cols >= 0) & (cols < width))[:, None, :])  # [B, S, S]
+                  & ((cols >= 0) & (cols < width))[:, None, :])  # [N, S, S]
         flat = (rows.clamp(0, height - 1)[:, :, None] * width
-                + cols.clamp(0, width - 1)[:, None, :]).reshape(-1, 1, S * S)  # [B, 1, S*S]
-        C = pair.shape[1]
-        big = torch.gather(pair.flatten(2), 2, flat.expand(-1, C, -1))  # [B, C, S*S]
-        big = big.reshape(-1, C, S, S)
+                + cols.clamp(0, width - 1)[:, None, :]).reshape(B, 1, -1)  # [B, 1, K*S*S]
+        big = torch.gather(pair.flatten(2), 2, flat.expand(-1, C, -1))  # [B, C, K*S*S]
+        big = big.reshape(B, C, -1, S, S).transpose(1, 2).reshape(-1, C, S, S)  # [N, C, S, S]
         return torch.where(inside[:, None], big, torch.zeros((), dtype=big.dtype))
 
     def pyramid(self, big: torch.Tensor) -> torch.Tensor:
@@ -237,7 +238,8 @@ class GlimpseNetwork(nn.Module):
         return self.norm(what) * self.where(l)
 
     def look(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
-        """``pair [B, 2, H, W]``, ``l [B, 2]`` -> ``g [B, 512]`` (patches read from the unpadded pair)."""
+        """``pair [B, 2, H, W]``, ``l [K B, 2]`` -> ``g [K B, 512]`` (patches read from the unpadded
+        pair; rows ``b K .. b K + K - 1`` look at pair ``b``)."""
         return self.encode(self.sensor(pair, l), l)
 
     def forward(self, pair: torch.Tensor, l: torch.Tensor) -> torch.Tensor:

@@ -3,14 +3,20 @@
 One forward pass over an image pair ``[B, 2, H, W]`` (frames t and t+1,
 z-scored) takes T glimpses:
 
-    l_0                      first location (random or centre)
+    h_{-1} = 0
     for t = 0 .. T-1:
+        l_t ~ Locator(h_{t-1}, t)         Gaussian policy on the detached state, for t >= 1
+                                          (and t = 0 with first_location="policy"); else the
+                                          first location (random, centre) or a fixed one
+        b_t = Baseliner(h_{t-1})          state value of each policy step
         g_t = Glimpse(pair, l_t)          what (3 scales) * where (l_t)
         h_t = Core(g_t, h_{t-1})          2 stacked LSTMs
-        if t < T-1:
-            l_{t+1} ~ Locator(h_t)        Gaussian policy on the detached state
-            b_t     = Baseliner(h_t)      state value on the detached state
     pose = Regressor(h_{T-1})             (roll, pitch, yaw, x, y, z)
+
+Each pair can be looked at by K rollouts in one pass (``rollouts``: K rows per
+pair, the images never copied), and :meth:`RamVO.infer`, the prediction every
+engine runs, averages the poses of ``predict_rollouts`` sampled rollouts whose
+draws are fixed by ``predict_seed``: the model predicts as it was trained.
 
 The locations fed to the sensor are detached, and the locator and baseliner
 read detached states: the supervised loss on ``pose`` trains only the glimpse
@@ -34,9 +40,10 @@ from ramvo.model.regressor import Regressor
 
 
 class RamvoOutput(NamedTuple):
-    """What one forward pass returns (T glimpses, A = T-1 policy actions, or 0).
+    """What one forward pass returns (T glimpses, A policy actions).
 
-    A is 0 when T = 1 or when the policy is not "learned".
+    A is T-1 for the learned policy (T when it also places the first glimpse,
+    ``first_location="policy"``) and 0 for the others.
     """
 
     pose: torch.Tensor
@@ -50,7 +57,8 @@ class RamvoOutput(NamedTuple):
     baselines: torch.Tensor
     """``[B, A]`` critic values b_t; their gradient reaches the baseliner only."""
     states: torch.Tensor
-    """``[B, A, H]`` the detached top-LSTM states h_0 .. h_{T-2} that produced each action."""
+    """``[B, A, H]`` the detached top-LSTM states that produced each action (h_0 .. h_{T-2},
+    preceded by the empty state when the policy places the first glimpse)."""
     means: torch.Tensor
     """``[B, A, 2]`` policy means."""
     stds: torch.Tensor
@@ -65,6 +73,31 @@ def halton(index: int, base: int) -> float:
         result += f * (index % base)
         index //= base
     return result
+
+
+SPREAD_BOX = (0.8, 0.55)
+"""Half-extent (x, y) of the spread layout: every point keeps its 64 px patch inside a
+1200 x 360 image (and the 128 px patch within about 16 px of it)."""
+
+
+def spread_layout(glimpses: int) -> torch.Tensor:
+    """``[T, 2]`` the spread layout: Halton points (bases 2, 3) 1..T scaled into :data:`SPREAD_BOX`.
+
+    The first point is (0, -0.18), just above the centre; the others fill the box evenly.
+    """
+    bx, by = SPREAD_BOX
+    return torch.tensor([[bx * (2 * halton(t, 2) - 1), by * (2 * halton(t, 3) - 1)]
+                         for t in range(1, glimpses + 1)])
+
+
+class PolicyNoise(NamedTuple):
+    """The random draws of one forward pass, one row per rollout: glimpse t of row n uses
+    ``uniform[n, t]`` (uniform locations) and ``normal[n, t]`` (Gaussian policy noise)."""
+
+    uniform: torch.Tensor
+    """``[N, T, 2]`` in [-1, 1]."""
+    normal: torch.Tensor
+    """``[N, T, 2]`` standard normal."""
 
 
 class RamVO(nn.Module):
@@ -83,12 +116,20 @@ class RamVO(nn.Module):
         self.cfg = cfg
         self.glimpse = GlimpseNetwork(cfg.patch, cfg.scales, norm=cfg.glimpse_norm)
         self.core = Core(self.glimpse.out_features, cfg.hidden)
-        self.locator = Locator(cfg.hidden, cfg.std_init, cfg.std_min, cfg.std_max)
+        layout = spread_layout(cfg.glimpses)
+        self.locator = Locator(cfg.hidden, cfg.std_init, cfg.std_min, cfg.std_max,
+                               anchors=layout if cfg.anchored else None)
         self.baseliner = Baseliner(cfg.hidden)
         self.regressor = Regressor(cfg.hidden)
         # deterministic stand-in for the random policy: row t is l_t (t >= 1), a Halton point
         spread = [[2 * halton(t, 2) - 1, 2 * halton(t, 3) - 1] for t in range(cfg.glimpses)]
         self.register_buffer("spread", torch.tensor(spread), persistent=False)  # [T, 2]
+        self.register_buffer("layout", layout, persistent=False)  # [T, 2] the "spread" policy
+        self.policy_first = cfg.policy == "learned" and cfg.first_location == "policy"
+        """Whether the learned policy also places the first glimpse (from the empty state)."""
+        self.first_action = 0 if self.policy_first else 1
+        """Glimpse index of the first policy action."""
+        self._prediction_draws()
         if cfg.init == "he":
             self._he_init()
         # the patch CNNs keep their weights channels-last, like their activations
@@ -111,26 +152,49 @@ class RamVO(nn.Module):
         self.locator.reset_heads()
 
     # ---- locations ----------------------------------------------------------
-    def _uniform(self, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-        """``[B, 2]`` uniform in [-1, 1]^2."""
-        u = torch.rand(like.shape[0], 2, generator=generator, device=like.device, dtype=like.dtype)
-        return u * 2 - 1
+    def draw_noise(self, rows: int, generator: torch.Generator | None = None,
+                   device: torch.device | str = "cpu") -> PolicyNoise:
+        """Fresh :class:`PolicyNoise` for ``rows`` rollouts (from ``generator``)."""
+        T = self.cfg.glimpses
+        u = torch.rand(rows, T, 2, generator=generator, device=device) * 2 - 1
+        n = torch.randn(rows, T, 2, generator=generator, device=device)
+        return PolicyNoise(u, n)
 
-    def _first_location(self, like: torch.Tensor, deterministic: bool,
-                        generator: torch.Generator | None) -> torch.Tensor:
-        """l_0 ``[B, 2]``: uniform when first_location is "random" (the centre if deterministic)."""
-        if self.cfg.first_location == "random" and not deterministic:
-            return self._uniform(like, generator)
-        return like.new_zeros(like.shape[0], 2)
+    def _prediction_draws(self) -> None:
+        """Draw the ``predict_rollouts`` rows of prediction noise from ``predict_seed`` into the
+        (non-persistent) buffers ``predict_uniform`` and ``predict_normal`` ``[K, T, 2]``."""
+        g = torch.Generator().manual_seed(int(self.cfg.predict_seed))
+        with torch.device("cpu"):
+            noise = self.draw_noise(max(1, self.cfg.predict_rollouts), g)
+        device = self.layout.device  # the model's (meta while costs are counted)
+        self.register_buffer("predict_uniform", noise.uniform.to(device), persistent=False)
+        self.register_buffer("predict_normal", noise.normal.to(device), persistent=False)
 
-    def _fixed_location(self, t: int, like: torch.Tensor, deterministic: bool,
-                        generator: torch.Generator | None) -> torch.Tensor:
-        """l_t ``[B, 2]`` for the "random" and "center" policies."""
-        if self.cfg.policy == "center":
-            return like.new_zeros(like.shape[0], 2)
-        if deterministic:
-            return self.spread[t].to(like.dtype).expand(like.shape[0], 2)
-        return self._uniform(like, generator)
+    def set_prediction(self, rollouts: int | None = None, seed: int | None = None) -> RamVO:
+        """Change how :meth:`infer` predicts (``predict_rollouts``, ``predict_seed``); in place."""
+        changes = {k: v for k, v in (("predict_rollouts", rollouts), ("predict_seed", seed)) if v is not None}
+        if changes:
+            self.cfg = self.cfg.replace(**changes)
+            self._prediction_draws()
+        return self
+
+    def _fixed_location(self, t: int, rows: int, like: torch.Tensor, noise: PolicyNoise | None
+                        ) -> torch.Tensor:
+        """l_t ``[N, 2]`` where no learned policy chooses it (``noise`` None: deterministic)."""
+        cfg = self.cfg
+        first = t == 0
+        kind = cfg.first_location if first else cfg.policy
+        if kind == "center":
+            return like.new_zeros(rows, 2)
+        if kind == "random":
+            if noise is None:  # the centre for a first glimpse, else a fixed spread of points
+                return like.new_zeros(rows, 2) if first else self.spread[t].to(like.dtype).expand(rows, 2)
+            return noise.uniform[:, t].to(like.dtype)
+        # the spread layout ("policy" for the first glimpse of the spread policy)
+        point = self.layout[t].to(like.dtype).expand(rows, 2)
+        if noise is None:
+            return point
+        return point + cfg.std_init * noise.normal[:, t].to(like.dtype)
 
     # ---- forward ------------------------------------------------------------
     def _check_input(self, pair: torch.Tensor) -> None:
@@ -141,38 +205,39 @@ class RamVO(nn.Module):
                              f"the config's height x width")
 
     def forward(self, pair: torch.Tensor, deterministic: bool = False,
-                generator: torch.Generator | None = None) -> RamvoOutput:
+                generator: torch.Generator | None = None, rollouts: int = 1,
+                noise: PolicyNoise | None = None) -> RamvoOutput:
         """Predict the relative pose of each image pair ``[B, 2, H, W]``.
 
-        ``deterministic=True`` removes every random choice: the learned policy
-        takes its means, a "random" first location becomes the centre and the
-        "random" policy looks at a fixed spread of points, so inference is
-        repeatable (and exportable). ``generator`` (on the input's device)
-        drives every random draw otherwise.
+        ``rollouts`` K: each pair is looked at K times, rows ``b K .. b K + K - 1`` of
+        every output belonging to pair ``b`` (N = K B rows). ``noise`` gives the draws
+        (``[N, T, 2]`` each), else they are drawn from ``generator`` (on the input's
+        device). ``deterministic=True`` removes every random choice: the learned
+        policy takes its means, a "random" first location becomes the centre, the
+        "random" policy looks at a fixed spread of points and the "spread" policy at its
+        layout, so inference is repeatable (and exportable).
         """
         cfg = self.cfg
         if not torch.jit.is_tracing():  # shapes are symbolic while exporting
             self._check_input(pair)
         B = pair.shape[0]
+        N = B * rollouts
         learned = cfg.policy == "learned"
-        state = self.core.initial_state(pair)
-
-        l = self._first_location(pair, deterministic, generator)
-        locations, actions, log_probs, baselines, states, means, stds = [l], [], [], [], [], [], []
+        state = self.core.initial_state(pair.new_zeros(N, 1))
+        if deterministic:
+            noise = None
+        elif noise is None:
+            noise = self.draw_noise(N, generator, pair.device)
+        h = state[1][0]  # the empty top state [N, H]
+        locations, actions, log_probs, baselines, states, means, stds = [], [], [], [], [], [], []
         for t in range(cfg.glimpses):
-            g = self.glimpse.look(pair, l)  # [B, 512]
-            h, state = self.core(g, state)  # [B, H]
-            if t == cfg.glimpses - 1:
-                break
-            if learned:
+            if learned and (t > 0 or self.policy_first):
                 s = h.detach()
-                mean, std = self.locator(s)  # [B, 2], [B, 2]
-                if deterministic:
+                mean, std = self.locator(s, t)  # [N, 2], [N, 2]
+                if noise is None:
                     a = mean.detach()
                 else:
-                    noise = torch.randn(B, 2, generator=generator, device=pair.device,
-                                        dtype=pair.dtype)
-                    a = mean.detach() + std.detach() * noise
+                    a = mean.detach() + std.detach() * noise.normal[:, t].to(pair.dtype)
                 log_probs.append(gaussian_log_prob(a, mean, std))
                 baselines.append(self.baseliner(s))
                 actions.append(a)
@@ -181,12 +246,14 @@ class RamVO(nn.Module):
                 stds.append(std)
                 l = a.clamp(-1.0, 1.0)
             else:
-                l = self._fixed_location(t + 1, pair, deterministic, generator)
+                l = self._fixed_location(t, N, pair, noise)
             locations.append(l)
-        pose = self.regressor(h)  # [B, 6]
+            g = self.glimpse.look(pair, l)  # [N, 512]
+            h, state = self.core(g, state)  # [N, H]
+        pose = self.regressor(h)  # [N, 6]
 
         def stack(xs: list[torch.Tensor], *shape: int) -> torch.Tensor:
-            return torch.stack(xs, dim=1) if xs else pair.new_zeros(B, 0, *shape)
+            return torch.stack(xs, dim=1) if xs else pair.new_zeros(N, 0, *shape)
 
         return RamvoOutput(
             pose=pose,
@@ -199,14 +266,37 @@ class RamVO(nn.Module):
             stds=stack(stds, 2),
         )
 
+    def infer(self, pair: torch.Tensor) -> RamvoOutput:
+        """Prediction as the model was trained: ``pose [B, 6]`` the mean of ``predict_rollouts``
+        sampled rollouts of each pair (draws fixed by ``predict_seed``, the same for every
+        pair); ``locations [B, K T, 2]`` every glimpse of the K rollouts. With
+        ``predict_rollouts=0``, the deterministic policy (:meth:`forward` with
+        ``deterministic=True``)."""
+        K = self.cfg.predict_rollouts
+        if K == 0:
+            return self(pair, deterministic=True)
+        B = pair.shape[0]
+        noise = PolicyNoise(self.predict_uniform.to(pair.dtype).repeat(B, 1, 1),
+                            self.predict_normal.to(pair.dtype).repeat(B, 1, 1))
+        out = self(pair, rollouts=K, noise=noise)
+        T = self.cfg.glimpses
+        pose = out.pose.reshape(B, K, 6).mean(dim=1) if K > 1 else out.pose
+        return out._replace(pose=pose, locations=out.locations.reshape(B, K * T, 2))
+
     # ---- for the trainer ----------------------------------------------------
-    def evaluate_policy(self, states: torch.Tensor, actions: torch.Tensor
+    def action_steps(self, actions: int) -> torch.Tensor:
+        """``[A]`` the glimpse index of each of ``actions`` policy actions."""
+        return torch.arange(self.first_action, self.first_action + actions)
+
+    def evaluate_policy(self, states: torch.Tensor, actions: torch.Tensor,
+                        steps: torch.Tensor | None = None
                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Re-evaluate stored ``states [N, H]`` and ``actions [N, 2]`` under the current policy.
+        """Re-evaluate stored ``states [N, H]`` and ``actions [N, 2]`` (taken at glimpse
+        ``steps [N]``) under the current policy.
 
         Returns ``log_prob [N]``, ``entropy [N]`` and the critic's ``value [N]`` (for PPO).
         """
-        mean, std = self.locator(states)
+        mean, std = self.locator(states, steps)
         entropy = (0.5 + 0.5 * torch.log(2 * torch.pi * std * std)).sum(-1)
         return gaussian_log_prob(actions, mean, std), entropy, self.baseliner(states)
 

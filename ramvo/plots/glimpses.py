@@ -68,11 +68,14 @@ def plot_heatmap(
     out: str | os.PathLike[str],
     background: np.ndarray | None = None,
     title: str = "",
+    glimpses: int | None = None,
+    skip_first: bool = True,
 ) -> Path:
-    """Heatmap of glimpse centres over a sequence: ``locations [N, T, 2]``.
+    """Heatmap of glimpse centres over a sequence: ``locations [N, K T, 2]`` (K rollouts of
+    ``glimpses`` T each; T defaults to all of them, K = 1).
 
-    The first glimpse of every pair is drawn separately (it is not chosen by
-    the policy when the config's first location is random)."""
+    With ``skip_first`` the first glimpse of every rollout is left out (it is not
+    chosen by the policy when the config's first location is random)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,7 +84,10 @@ def plot_heatmap(
     locs = np.asarray(locations)
     px = _pixels(locs.reshape(-1, 2), height, width).reshape(locs.shape)
     bins = (max(1, width // 20), max(1, height // 20))
-    policy = px[:, 1:, :].reshape(-1, 2) if locs.shape[1] > 1 else px.reshape(-1, 2)
+    T = glimpses or locs.shape[1]
+    per_rollout = px.reshape(px.shape[0], -1, T, 2)
+    keep = per_rollout[:, :, 1:] if skip_first and T > 1 else per_rollout
+    policy = keep.reshape(-1, 2)
     hist, xe, ye = np.histogram2d(policy[:, 0], policy[:, 1], bins=bins, range=[[0, width], [0, height]])
     fig, ax = plt.subplots(figsize=(10, 3.6), dpi=100)
     if background is not None:

@@ -3,7 +3,11 @@
 Six panels against the epoch: the supervised loss (total, translation,
 rotation), the reward ``1 / (1 + L)``, the policy's standard deviation, the
 validation loss, the validation drift (t_rel and r_rel where the sequences are
-long enough, else the per-frame RPE) and the validation ATE. Epochs trained
+long enough, else the per-frame RPE) and the validation ATE; for a run that
+logged them, a third row shows whether the policy can learn: the reward's
+spread between pairs and within a pair's rollouts, the spread of the policy
+means across pairs and the advantage's size, PPO's clip fraction and the
+critic's correlation with the reward. Epochs trained
 with the policy update on (after the curriculum's ``rl_start_epoch``) are
 shaded; the epoch of the best checkpoint is marked.
 """
@@ -160,7 +164,18 @@ def plot_training(history: Sequence[dict[str, Any]], out: str | os.PathLike[str]
          "t_rel, r_rel" if long_enough else "RPE", False),
         ([("val_ate", "ATE")], "validation ATE", "ATE [m]", False),
     ]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.6), dpi=100)
+    diagnostics = [
+        ([("reward_std_between", "between pairs"), ("reward_std_within", "within a pair (rollouts)")],
+         "reward spread (std)", "std of 1 / (1 + L)", True),
+        ([("policy_mean_spread", "means across pairs"), ("advantage_std", "advantage")],
+         "does the policy depend on the state?", "std", True),
+        ([("ppo_clip_fraction", "PPO clip fraction"), ("critic_corr", "corr(critic, reward)")],
+         "policy update", "fraction, correlation", False),
+    ]
+    if any(_series(history, key)[0] for keys, *_ in diagnostics for key, _ in keys):
+        panels += diagnostics  # a third row: what shows whether the policy learns
+    rows = len(panels) // 3
+    fig, axes = plt.subplots(rows, 3, figsize=(13, 3.3 * rows), dpi=100)
     epochs = [int(r["epoch"]) for r in history]
     for ax, (keys, name, ylabel, log_scale) in zip(axes.flat, panels):
         if _panel(ax, history, keys, name, ylabel, log_scale):

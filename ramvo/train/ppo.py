@@ -7,7 +7,8 @@ the critic's values and the rewards in a :class:`PPOMemory`. The policy
 memory with
 
     ratio   = exp(log pi_new(a|s) - log pi_old(a|s))
-    A       = normalise(R - V_old(s))
+    A       = normalise(R - V_old(s)), or the stored advantage (e.g. leave-one-out over
+              several rollouts of a pair) scaled to unit size
     L_clip  = -mean(min(ratio * A, clip(ratio, 1-eps, 1+eps) * A))
     L_value = mean((V(s) - R)^2)
     loss    = L_clip + value_coef * L_value - entropy_coef * entropy
@@ -29,24 +30,32 @@ from torch import Tensor
 class PPOMemory:
     """Replay memory of the last ``capacity`` supervised batches (flattened over actions).
 
-    Shapes after :meth:`add`: ``states [N, H]``, ``actions [N, 2]``,
-    ``old_log_probs [N]``, ``values [N]``, ``rewards [N]`` with N = batch x (T-1).
+    Shapes after :meth:`add`: ``states [N, H]``, ``actions [N, 2]``, ``steps [N]`` (glimpse
+    index), ``old_log_probs [N]``, ``values [N]``, ``rewards [N]`` and ``advantages [N]``
+    (NaN where none was given) with N = batch x actions.
     """
 
     capacity: int = 1
     batches: list[dict[str, Tensor]] = field(default_factory=list)
 
-    def add(self, states: Tensor, actions: Tensor, old_log_probs: Tensor, values: Tensor, reward: Tensor) -> None:
+    def add(self, states: Tensor, actions: Tensor, old_log_probs: Tensor, values: Tensor, reward: Tensor,
+            steps: Tensor | None = None, advantage: Tensor | None = None) -> None:
         """Store one batch: ``states [B,A,H]``, ``actions [B,A,2]``, ``old_log_probs [B,A]``,
-        ``values [B,A]``, ``reward [B]``."""
+        ``values [B,A]``, ``reward [B]``, the glimpse index ``steps [A]`` of each action
+        (default 1..A) and the episodes' ``advantage [B]`` (default: none, R - V is used)."""
         b, a = old_log_probs.shape
+        if steps is None:
+            steps = torch.arange(1, a + 1)
+        adv = (torch.full((b,), float("nan")) if advantage is None else advantage.detach().float().cpu())
         self.batches.append(
             {
                 "states": states.detach().reshape(b * a, -1).clone(),
                 "actions": actions.detach().reshape(b * a, -1).clone(),
+                "steps": steps.to(states.device)[None, :].expand(b, a).reshape(-1).clone(),
                 "old_log_probs": old_log_probs.detach().reshape(-1).clone(),
                 "values": values.detach().reshape(-1).clone(),
                 "rewards": reward.detach()[:, None].expand(b, a).reshape(-1).clone(),
+                "advantages": adv.to(states.device)[:, None].expand(b, a).reshape(-1).clone(),
             }
         )
         del self.batches[: max(0, len(self.batches) - self.capacity)]
@@ -55,8 +64,18 @@ class PPOMemory:
         return sum(int(b["rewards"].numel()) for b in self.batches)
 
     def tensors(self) -> dict[str, Tensor]:
-        keys = ("states", "actions", "old_log_probs", "values", "rewards")
-        return {k: torch.cat([b[k] for b in self.batches]) for k in keys}
+        out = {}
+        for k in ("states", "actions", "old_log_probs", "values", "rewards", "steps", "advantages"):
+            parts = []
+            for b in self.batches:
+                if k in b:
+                    parts.append(b[k])
+                elif k == "steps":  # saved before steps were stored: only an unanchored policy,
+                    parts.append(torch.ones(b["rewards"].numel(), dtype=torch.long))  # which ignores them
+                else:
+                    parts.append(torch.full_like(b["rewards"], float("nan")))
+            out[k] = torch.cat(parts)
+        return out
 
     def state_dict(self) -> dict:
         return {"capacity": self.capacity, "batches": [dict(b) for b in self.batches]}
@@ -105,7 +124,7 @@ def normalise_advantages(adv: Tensor) -> Tensor:
 
 def ppo_refine(
     memory: PPOMemory,
-    evaluate: Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]],
+    evaluate: Callable[[Tensor, Tensor, Tensor], tuple[Tensor, Tensor, Tensor]],
     optimizer: torch.optim.Optimizer,
     updates: int,
     clip: float = 0.2,
@@ -117,7 +136,7 @@ def ppo_refine(
 ) -> dict[str, float]:
     """Run ``updates`` PPO steps on the memory; return the mean of the logged terms.
 
-    ``evaluate(states, actions)`` returns, under the current policy and critic,
+    ``evaluate(states, actions, steps)`` returns, under the current policy and critic,
     ``(log_prob [N], entropy [N], value [N])`` (e.g.
     :meth:`ramvo.model.ramvo.RamVO.evaluate_policy`, closed-form Gaussian terms:
     no distribution object is built per update). ``grad_hook`` is called after
@@ -127,10 +146,14 @@ def ppo_refine(
     if len(memory) == 0 or updates <= 0:
         return {}
     m = memory.tensors()
-    advantages = normalise_advantages(m["rewards"] - m["values"])
+    stored = m["advantages"]
+    if bool(torch.isnan(stored).any()):
+        advantages = normalise_advantages(m["rewards"] - m["values"])
+    else:  # leave-one-out advantages: already centred per pair, scaled to unit size here
+        advantages = stored / (stored.std() + 1e-8) if stored.numel() > 1 else stored
     sums = torch.zeros(4)
     for _ in range(updates):
-        new_log_probs, entropy, values = evaluate(m["states"], m["actions"])
+        new_log_probs, entropy, values = evaluate(m["states"], m["actions"], m["steps"])
         losses = ppo_losses(new_log_probs, m["old_log_probs"], advantages, values, m["rewards"], entropy, clip)
         loss = losses.policy + value_coef * losses.value - entropy_coef * losses.entropy
         optimizer.zero_grad(set_to_none=True)

@@ -3,10 +3,12 @@
 Shared by the trainer and by ``ramvo bench`` (which times exactly this), so
 both run the same code:
 
-1. forward with a stochastic policy (under bfloat16 autocast with
-   ``precision="bf16"``, its outputs cast back to float32); per-sample ``L = MSE(xyz) + k MSE(rpy)``
-   and reward ``R = 1 / (1 + L)`` (detached); a model with the ESP-VO head
-   trains on the Gaussian NLL instead (the logged ``loss`` stays the MSE);
+1. forward with a stochastic policy, ``rollouts`` K rollouts of each pair (under bfloat16
+   autocast with ``precision="bf16"``, its outputs cast back to float32); per-rollout
+   ``L = MSE(xyz) + k MSE(rpy)`` and reward ``R = 1 / (1 + L)`` (detached); a model with
+   the ESP-VO head trains on the Gaussian NLL instead (the logged ``loss`` stays the MSE);
+   with K >= 2 each rollout's advantage is its reward minus the mean of the pair's other
+   rollouts (leave-one-out), scaled to unit size;
 2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
    REINFORCE and baseline losses (the detached states and locations keep the
    graphs apart); gradient clipping of both parameter groups;
@@ -28,7 +30,7 @@ from torch import Tensor
 
 from ..configs import RamvoConfig
 from .ppo import PPOMemory, ppo_refine
-from .reinforce import reinforce_losses, reward_from_loss
+from .reinforce import leave_one_out, normalise, reinforce_losses, reward_from_loss
 
 
 def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Tensor, Tensor, Tensor]:
@@ -52,15 +54,21 @@ class _Forward(torch.nn.Module):
     def __init__(self, model: torch.nn.Module) -> None:
         super().__init__()
         self.model = model
-        self.uncertain = bool(getattr(getattr(model, "cfg", None), "uncertainty", False))
+        cfg = getattr(model, "cfg", None)
+        self.uncertain = bool(getattr(cfg, "uncertainty", False))
+        self.rollouts = int(getattr(cfg, "rollouts", 1)) if getattr(cfg, "model", "") == "ramvo" else 1
 
     def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
         if self.uncertain:
             out, log_var = self.model.forward_uncertain(pair)
+        elif self.rollouts > 1:
+            out = self.model(pair, rollouts=self.rollouts)
+            log_var = out.pose.new_zeros(0)
         else:
             out = self.model(pair)
             log_var = out.pose.new_zeros(0)
-        return out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var
+        return (out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var,
+                out.means)
 
 
 def _default_fail(what: str) -> Exception:
@@ -91,7 +99,12 @@ class HybridStep:
         self.grad_hook, self.fail, self.guard = grad_hook, fail, guard
         self.sup_params = list(model.supervised_parameters())
         self.pol_params = list(model.policy_parameters())
-        self.opt_sup = torch.optim.Adam(self.sup_params, lr=cfg.lr)
+        self.rollouts = int(cfg.rollouts) if cfg.model == "ramvo" else 1
+        if cfg.weight_decay > 0:
+            self.opt_sup: torch.optim.Optimizer = torch.optim.AdamW(
+                self.sup_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        else:
+            self.opt_sup = torch.optim.Adam(self.sup_params, lr=cfg.lr)
         groups = []
         locator = [p for n, p in model.named_parameters() if n.startswith("locator.")]
         baseliner = [p for n, p in model.named_parameters() if n.startswith("baseliner.")]
@@ -116,9 +129,13 @@ class HybridStep:
         cfg = self.cfg
         with self.guard(), self._autocast(pair):
             outputs = self.forward(pair)
-        pose, log_probs, baselines, states, actions, stds, log_var = (o.float() for o in outputs)
+        pose, log_probs, baselines, states, actions, stds, log_var, means = (o.float() for o in outputs)
+        K = self.rollouts
+        if K > 1:
+            target = target.repeat_interleave(K, dim=0)
         per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
         reward = reward_from_loss(per_sample)
+        advantage = leave_one_out(reward, K) if K > 1 else None
         logs: dict[str, float] = {}
         if log_var.numel() > 0:  # ESP-VO: the Gaussian NLL trains the pose and its variance
             from ..baselines.deepvo import gaussian_nll
@@ -131,7 +148,8 @@ class HybridStep:
         rl_on = rl_on and log_probs.numel() > 0 and self.opt_rl is not None
         total = loss_sup
         if rl_on and cfg.rl == "reinforce":
-            rl = reinforce_losses(log_probs, baselines, reward)
+            adv = normalise(advantage) if advantage is not None else None
+            rl = reinforce_losses(log_probs, baselines, reward, adv)
             total = total + rl.reinforce + rl.baseline
             logs.update(loss_reinforce=float(rl.reinforce.detach()), loss_baseline=float(rl.baseline.detach()))
         elif log_probs.numel() > 0:
@@ -154,7 +172,9 @@ class HybridStep:
             self.opt_rl.step()
         if rl_on and cfg.rl == "ppo":
             model = self.model
-            self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward)
+            steps = model.action_steps(log_probs.shape[1]) if hasattr(model, "action_steps") else None
+            self.memory.add(states, actions, log_probs.detach(), baselines.detach(), reward,
+                            steps=steps, advantage=advantage)
             with self.guard():
                 ppo_logs = ppo_refine(
                     self.memory,
@@ -179,4 +199,39 @@ class HybridStep:
         )
         if stds.numel() > 0:
             logs["policy_std"] = float(stds.mean().detach())
+            logs.update(policy_diagnostics(reward, baselines, means, advantage, K))
         return logs
+
+
+def policy_diagnostics(reward: Tensor, baselines: Tensor, means: Tensor, advantage: Tensor | None,
+                       rollouts: int) -> dict[str, float]:
+    """What shows whether the policy can learn, from one batch (all detached floats).
+
+    - ``reward_std_between``: std over pairs of the pair's mean reward (how hard pairs are);
+    - ``reward_std_within``: std of the reward among one pair's rollouts (how much where the
+      model looked mattered), averaged over pairs; only with 2 or more rollouts;
+    - ``advantage_std``: std of the advantage the policy gradient is weighted by, before any
+      scaling (leave-one-out with several rollouts, else R - b);
+    - ``critic_corr``: correlation of the critic's values with the rewards;
+    - ``policy_mean_spread``: std over rows of the policy means, averaged over glimpses and
+      axes: 0 when the policy ignores the state.
+    """
+    r = reward.detach().float()
+    out: dict[str, float] = {}
+    if rollouts > 1:
+        per_pair = r.reshape(-1, rollouts)
+        out["reward_std_within"] = float(per_pair.std(dim=1).mean())
+        out["reward_std_between"] = float(per_pair.mean(dim=1).std()) if per_pair.shape[0] > 1 else 0.0
+    elif r.numel() > 1:
+        out["reward_std_between"] = float(r.std())
+    b = baselines.detach().float()
+    adv = advantage if advantage is not None else (r[:, None] - b).reshape(-1)
+    if adv.numel() > 1:
+        out["advantage_std"] = float(adv.std())
+    v = b.mean(dim=1)
+    if v.numel() > 2 and float(v.std()) > 0 and float(r.std()) > 0:
+        out["critic_corr"] = float(torch.corrcoef(torch.stack([v, r]))[0, 1])
+    m = means.detach().float()
+    if m.shape[0] > 1:
+        out["policy_mean_spread"] = float(m.std(dim=0).mean())
+    return out

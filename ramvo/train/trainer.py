@@ -169,7 +169,8 @@ class Trainer:
                 raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
         self.image_stats, self.target_stats = stats_from_sequences(self.train_seqs)
         self.train_set = PairDataset(
-            self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment
+            self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
+            reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
         )
         self.val_sets = {
             s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
@@ -353,7 +354,7 @@ class Trainer:
             )
 
     def train_epoch(self) -> dict[str, float]:
-        from tqdm import tqdm
+        from ..progress import progress_bar
 
         self.model.train()
         batches = self._batches()
@@ -363,7 +364,7 @@ class Trainer:
         sums = self._epoch_sums
         self._boundary_rng = rng_state()
         loader = self._loader(batches[start:])
-        bar = tqdm(
+        bar = progress_bar(
             total=len(batches),
             initial=start,
             desc=f"epoch {self.epoch + 1}/{self.epochs}",
