@@ -358,11 +358,11 @@ PRESETS: dict[str, RamvoConfig] = {
                 "trained by Gaussian NLL", model="deepvo", uncertainty=True, hidden=256, glimpses=1,
                 policy="center", first_location="center", rl="none", height=180, width=600,
                 epochs=100, batch_size=8, lr=1e-4, val_every=5),
-        _preset("kitti-subset", "the bundled weights' recipe: PPO 256 with an anchored policy that "
-                "places all 8 glimpses, 2 rollouts a pair (leave-one-out advantage), 16 epochs on CPU",
+        _preset("anchored-256", "PPO 256 with an anchored policy that places all 8 glimpses, "
+                "2 rollouts a pair (leave-one-out advantage), 14 epochs on CPU",
                 hidden=256, rl="ppo", first_location="policy", anchored=True, std_init=0.03,
                 std_min=0.01, std_max=0.1, rollouts=2, batch_size=16, lr=3e-4, rl_lr=3e-5,
-                rl_start_epoch=4, epochs=16, flip_augment=True, photometric_augment=0.1,
+                rl_start_epoch=4, epochs=14, flip_augment=True, photometric_augment=0.1,
                 val_every=1, num_workers=0),
         _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
                 "supervised warm-up (CPU demo on synthetic data)",

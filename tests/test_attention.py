@@ -120,3 +120,4 @@ def test_infer_averages_seeded_rollouts_and_repeats(k: int):
             torch.testing.assert_close(a.pose, rows.mean(1))
             other = model.set_prediction(seed=6).infer(pair)
             assert not torch.allclose(other.pose, a.pose)
+

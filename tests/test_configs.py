@@ -14,7 +14,7 @@ from ramvo.configs import PRESETS, RamvoConfig, field_names, get_config, parse_o
 from ramvo.errors import ConfigError
 
 NAMES = ["center-1", "random-1", "glimpses-4", "glimpses-8", "glimpses-12", "random-8", "spread-8",
-         "ppo-256", "ppo-512", "ppo-1024", "deepvo", "deepvo-small", "espvo-small", "kitti-subset", "demo"]
+         "ppo-256", "ppo-512", "ppo-1024", "deepvo", "deepvo-small", "espvo-small", "anchored-256", "demo"]
 
 
 def test_defaults_are_the_papers_hyper_parameters():
