@@ -25,6 +25,8 @@ from typing import Callable
 import torch
 from torch import Tensor
 
+from .reinforce import normalise
+
 
 @dataclass
 class PPOMemory:
@@ -150,7 +152,7 @@ def ppo_refine(
     if bool(torch.isnan(stored).any()):
         advantages = normalise_advantages(m["rewards"] - m["values"])
     else:  # leave-one-out advantages: already centred per pair, scaled to unit size here
-        advantages = stored / (stored.std() + 1e-8) if stored.numel() > 1 else stored
+        advantages = normalise(stored)
     sums = torch.zeros(4)
     for _ in range(updates):
         new_log_probs, entropy, values = evaluate(m["states"], m["actions"], m["steps"])

@@ -44,6 +44,11 @@ def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Te
     return trans + rot_weight * rot, trans, rot
 
 
+def rollouts_of(cfg: Any) -> int:
+    """Rollouts per training pair: the config's for RAM-VO, 1 for a model without attention."""
+    return int(getattr(cfg, "rollouts", 1)) if getattr(cfg, "model", "") == "ramvo" else 1
+
+
 class _Forward(torch.nn.Module):
     """Wraps the model so that DDP sees a plain tuple of tensors.
 
@@ -56,7 +61,7 @@ class _Forward(torch.nn.Module):
         self.model = model
         cfg = getattr(model, "cfg", None)
         self.uncertain = bool(getattr(cfg, "uncertainty", False))
-        self.rollouts = int(getattr(cfg, "rollouts", 1)) if getattr(cfg, "model", "") == "ramvo" else 1
+        self.rollouts = rollouts_of(cfg)
 
     def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
         if self.uncertain:
@@ -99,7 +104,7 @@ class HybridStep:
         self.grad_hook, self.fail, self.guard = grad_hook, fail, guard
         self.sup_params = list(model.supervised_parameters())
         self.pol_params = list(model.policy_parameters())
-        self.rollouts = int(cfg.rollouts) if cfg.model == "ramvo" else 1
+        self.rollouts = rollouts_of(cfg)
         if cfg.weight_decay > 0:
             self.opt_sup: torch.optim.Optimizer = torch.optim.AdamW(
                 self.sup_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
