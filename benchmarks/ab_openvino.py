@@ -21,8 +21,9 @@ import onnxruntime as ort
 import torch
 
 from ramvo.configs import get_config
-from ramvo.export import Inference, onnx_bytes
+from ramvo.export import onnx_bytes
 from ramvo.model.factory import build_model
+from ramvo.model.inference import Inference
 
 
 def main(config: str = "ppo-256", threads: int = 2) -> None:

@@ -28,8 +28,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ramvo.configs import get_config
-from ramvo.export import Inference, OnnxModel, onnx_bytes
+from ramvo.export import OnnxModel, onnx_bytes
 from ramvo.model.factory import build_model
+from ramvo.model.inference import Inference
 from ramvo.train.step import HybridStep
 
 THREADS = 2

@@ -23,7 +23,12 @@ import numpy as np
 
 from ramvo.data.cache import CHUNK_SIZE
 from ramvo.data.kitti import read_sequence
-from ramvo.data.preprocess import INTERPOLATIONS, PreprocessSettings, load_gray, preprocess
+from ramvo.data.preprocess import (
+    INTERPOLATIONS,
+    PreprocessSettings,
+    load_gray,
+    preprocess,
+)
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti"
 

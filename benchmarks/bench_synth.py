@@ -13,7 +13,7 @@ Prints:
 * a single-process CPU breakdown (ms/frame): render, PNG;
 * contrast and texture statistics of synthetic frames next to KITTI
   sequence 00 (``/work/shared/data/kitti`` by default, every 10th frame),
-  with the ratio synthetic / KITTI (see :func:`ramvo.data.synth.image_statistics`).
+  with the ratio synthetic / KITTI (see :func:`ramvo.synth.image_statistics`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ramvo.data.synth import (
+from ramvo.synth.dataset import (
     _encode_png,
     _mp_context,
     _render_job,

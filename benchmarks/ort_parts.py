@@ -26,14 +26,13 @@ import sys
 import time
 import warnings
 
-import numpy as np
 import onnxruntime as ort
 import torch
 import torch.nn as nn
 
 from ramvo.configs import get_config
-from ramvo.export import Inference
 from ramvo.model.factory import build_model
+from ramvo.model.inference import Inference
 
 
 class Encoders(nn.Module):

@@ -26,7 +26,7 @@ _EXPORTS: dict[str, str] = {
     "ate": "ramvo.metrics",
     "rpe": "ramvo.metrics",
     # data
-    "synthesize": "ramvo.data.synth",
+    "synthesize": "ramvo.synth",
     "read_sequence": "ramvo.data.kitti",
     "build_cache": "ramvo.data.cache",
     # model and training

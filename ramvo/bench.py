@@ -244,9 +244,9 @@ def resolve_config(name: str, overrides: Sequence[str] = ()) -> Any:
     cfg = get_config(name, overrides)
     if cfg.model == "deepvo":
         try:
-            import ramvo.baselines.deepvo  # noqa: F401
+            import ramvo.model.deepvo  # noqa: F401
         except ImportError as exc:
-            raise BenchError(f"config {name!r} needs the DeepVO model (ramvo.baselines.deepvo), "
+            raise BenchError(f"config {name!r} needs the DeepVO model (ramvo.model.deepvo), "
                              f"which cannot be imported: {exc}") from None
     return cfg
 
@@ -258,7 +258,7 @@ def counts(name: str, cfg: Any) -> dict[str, Any]:
                 "macs_per_pair": None, "gflop_per_pair": None, "weight_mb_per_pair": None,
                 "data_fraction": 1.0}
     if cfg.model == "deepvo":
-        from .baselines.deepvo import deepvo_macs, deepvo_param_count
+        from .model.deepvo import deepvo_macs, deepvo_param_count
 
         params = deepvo_param_count(cfg, uncertainty=cfg.uncertainty)
         macs = deepvo_macs(cfg, uncertainty=cfg.uncertainty)
@@ -362,7 +362,7 @@ def _engine(model: Any, cfg: Any, engine: str, threads: int) -> Callable[[Any], 
         return OnnxModel.from_model(model, threads)
     if engine != "torch":
         raise BenchError(f"unknown engine {engine!r}; choose torch, onnx or both")
-    from .export import fused
+    from .model.inference import fused
 
     model = fused(model)  # what Odometry runs: the coarse glimpse encoders as one grouped stack
 
@@ -574,12 +574,12 @@ def bench_preprocess(options: BenchOptions, frames: int = 240, repeats: int = 2,
 
 
 def bench_synth(frames: int = 12) -> dict[str, Any]:
-    """Frames/s of :func:`ramvo.data.synth.synthesize` (one worker, world building included)."""
+    """Frames/s of :func:`ramvo.synth.synthesize` (one worker, world building included)."""
     row: dict[str, Any] = {"config": "synth", "engine": "numpy", "workers": 1, "frames": frames}
     try:
-        from .data.synth import synthesize
+        from .synth import synthesize
     except ImportError as exc:
-        row["error"] = f"ramvo.data.synth is not available: {exc}"
+        row["error"] = f"ramvo.synth is not available: {exc}"
         return row
     with tempfile.TemporaryDirectory(prefix="ramvo-bench-") as tmp:
         start = time.perf_counter()

@@ -46,7 +46,7 @@ def run_demo(
     from .configs import get_config
     from .data.kitti import read_sequence
     from .data.preprocess import load_gray, preprocess
-    from .data.synth import synthesize
+    from .synth import synthesize
     from .geometry import invert
     from .metrics import evaluate
     from .plots.glimpses import plot_glimpses, plot_heatmap

@@ -323,7 +323,7 @@ def _selected(preset: ExperimentPreset, configs: Sequence[str]) -> tuple[str, ..
 
 def _epochs_done(last: Path) -> int | None:
     """Epochs completed by the checkpoint ``last`` (None if there is none)."""
-    from .train.checkpoint import load_checkpoint
+    from .checkpoint import load_checkpoint
 
     if not last.exists():
         return None
@@ -383,7 +383,8 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
         from .data.dataset import PairDataset
         from .data.targets import integrate_targets
         from .metrics import sigma_coverage
-        from .predict import Odometry, predict_dataset, predict_dataset_sigma
+        from .predict import Odometry
+        from .train.validate import predict_dataset, predict_dataset_sigma
 
         if not odometry:
             odometry.append(Odometry.from_checkpoint(last, device=opts.device))

@@ -31,14 +31,15 @@ import io
 import logging
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import torch
 import torch.nn as nn
 
 from .errors import ExportError
 from .fileio import atomic_path, check_output_path
-from .predict import Odometry, has_uncertainty_head
+from .model.inference import Inference, InferenceOutput, fused, has_uncertainty_head
+from .predict import Odometry
 
 if TYPE_CHECKING:  # pragma: no cover
     from .configs import RamvoConfig
@@ -70,35 +71,6 @@ _PROTOBUF_LIMIT = 2 * 1024**3
 """ONNX files hold their weights in one protobuf message, at most 2 GiB."""
 
 
-class InferenceOutput(NamedTuple):
-    """What an inference engine returns: the fields of :class:`~ramvo.model.ramvo.RamvoOutput`
-    that prediction uses."""
-
-    pose: torch.Tensor
-    """``[B, 6]`` relative pose (roll, pitch, yaw, x, y, z), in the training targets' units."""
-    locations: torch.Tensor
-    """``[B, K T, 2]`` where each glimpse of the K prediction rollouts looked, (x, y) in [-1, 1]."""
-
-
-class Inference(nn.Module):
-    """``pair [B, 2, H, W]`` -> ``(pose [B, 6], locations [B, K T, 2])`` of ``model.infer``,
-    plus ``log_var [B, 6]`` for a model with an uncertainty head: the function that is
-    exported."""
-
-    def __init__(self, model: nn.Module) -> None:
-        super().__init__()
-        self.model = model
-        self.uncertain = has_uncertainty_head(model)
-        self.outputs = ["pose", "locations"] + (["log_var"] if self.uncertain else [])
-
-    def forward(self, pair: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        if self.uncertain:
-            out, log_var = self.model.forward_uncertain(pair)
-            return out.pose, out.locations, log_var
-        out = self.model.infer(pair)
-        return out.pose, out.locations
-
-
 def _config_of(model: nn.Module) -> "RamvoConfig":
     cfg = getattr(model, "cfg", None)
     if cfg is None:
@@ -115,20 +87,6 @@ def _check_size(model: nn.Module) -> None:
             "an ONNX file can hold in one piece; export a smaller config (e.g. fewer hidden units "
             "or a smaller image)"
         )
-
-
-def fused(model: nn.Module) -> nn.Module:
-    """An inference copy of ``model`` with its coarse glimpse encoders fused
-    (:meth:`ramvo.model.glimpse.GlimpseNetwork.fuse`): the same outputs, fewer
-    convolution calls. Models without a glimpse network are returned as they are."""
-    import copy
-
-    glimpse = getattr(model, "glimpse", None)
-    if glimpse is None or not hasattr(glimpse, "fuse"):
-        return model
-    twin = copy.deepcopy(model)
-    twin.glimpse.fuse()
-    return twin
 
 
 def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
@@ -251,7 +209,7 @@ class OnnxModel(nn.Module):
         outputs = [o.name for o in self.session.get_outputs()]
         self.log_var_head: str | None = "log_var" if "log_var" in outputs else None
         """The graph output that holds ESP-VO's log-variance, or None (what
-        :func:`ramvo.predict.has_uncertainty_head` looks for)."""
+        :func:`ramvo.model.inference.has_uncertainty_head` looks for)."""
 
     @classmethod
     def from_model(cls, model: nn.Module, threads: int | None = None) -> "OnnxModel":

@@ -24,17 +24,27 @@ import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Iterable, Iterator
 
 import numpy as np
 import torch
 
+from .checkpoint import load_checkpoint
 from .configs import RamvoConfig
-from .data.preprocess import ImageStats, PreprocessSettings, normalize, preprocess, to_gray
+from .data.preprocess import (
+    ImageStats,
+    PreprocessSettings,
+    normalize,
+    preprocess,
+    to_gray,
+)
 from .data.targets import TargetStats
 from .device import resolve_device
 from .errors import CheckpointError, PredictError
-from .geometry import vector_to_pose
+from .geometry import integrate, vector_to_pose
+from .model.factory import build_model
+from .model.inference import fused, has_uncertainty_head, infer_batch
+from .progress import progress_bar
 
 log = logging.getLogger(__name__)
 
@@ -78,86 +88,6 @@ class Prediction:
     sigma: np.ndarray | None = None
 
 
-def has_uncertainty_head(model: torch.nn.Module) -> bool:
-    """Whether ``model`` predicts the variance of its poses (ESP-VO's head, ``uncertainty=true``)."""
-    return getattr(model, "log_var_head", None) is not None
-
-
-def _infer(model: torch.nn.Module, batch: torch.Tensor) -> tuple[Any, torch.Tensor | None]:
-    """The prediction of a batch (the model's ``infer``), and the predicted log-variance of
-    the normalised pose ``[B, 6]`` when the model has an uncertainty head (else None)."""
-    if has_uncertainty_head(model):
-        return model.forward_uncertain(batch)
-    return model.infer(batch), None
-
-
-def _sigma(log_var: torch.Tensor, target_stats: TargetStats) -> np.ndarray:
-    """Predicted standard deviations in the targets' units from the normalised log-variance."""
-    return np.exp(0.5 * log_var.double().cpu().numpy()) * target_stats.std
-
-
-@torch.no_grad()
-def _predict_normalised(
-    model: torch.nn.Module, dataset: Any, device: torch.device | str, batch_size: int
-) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None, float | None]:
-    """Normalised poses ``[M, 6]``, log-variances (or None), targets (or None) and the mean
-    normalised supervised loss (or None) of a :class:`PairDataset`, in order."""
-    from torch.utils.data import DataLoader
-
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
-    has_targets = getattr(dataset, "has_targets", True)
-    poses, log_vars, targets, losses = [], [], [], []
-    for pair, target in loader:
-        out, log_var = _infer(model, pair.to(device))
-        poses.append(out.pose.cpu())
-        if log_var is not None:
-            log_vars.append(log_var.cpu())
-        if has_targets:
-            targets.append(target)
-            losses.append(float(((out.pose.cpu() - target) ** 2).mean()) * len(pair))
-    loss = sum(losses) / len(dataset) if losses else None
-    return (torch.cat(poses), torch.cat(log_vars) if log_vars else None,
-            torch.cat(targets) if targets else None, loss)
-
-
-def predict_dataset(
-    model: torch.nn.Module,
-    dataset: Any,
-    target_stats: TargetStats,
-    device: torch.device | str = "cpu",
-    batch_size: int = 16,
-) -> tuple[np.ndarray, float | None]:
-    """Run ``model`` over a :class:`PairDataset` as it predicts (its ``infer``).
-
-    Returns the denormalised relative vectors ``[M, 6]`` (float64) and the mean
-    normalised supervised loss (None if the dataset has no targets).
-    """
-    pose, _, _, loss = _predict_normalised(model, dataset, device, batch_size)
-    return target_stats.denormalize(pose.double().numpy()), loss
-
-
-def predict_dataset_sigma(
-    model: torch.nn.Module,
-    dataset: Any,
-    target_stats: TargetStats,
-    device: torch.device | str = "cpu",
-    batch_size: int = 16,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Like :func:`predict_dataset` for a model with an uncertainty head (ESP-VO's ``forward_uncertain``).
-
-    Returns the denormalised relative vectors ``[M, 6]``, their predicted
-    standard deviations ``[M, 6]`` in the same units (the head predicts the
-    log-variance of the normalised targets), and the denormalised targets
-    ``[M, 6]`` (None if the dataset has none), all float64.
-    """
-    if not has_uncertainty_head(model):
-        raise ValueError(f"{type(model).__name__} has no uncertainty head")
-    pose, log_var, target, _ = _predict_normalised(model, dataset, device, batch_size)
-    assert log_var is not None
-    truth = target_stats.denormalize(target.double().numpy()) if target is not None else None
-    return target_stats.denormalize(pose.double().numpy()), _sigma(log_var, target_stats), truth
-
-
 class Odometry:
     """A trained RAM-VO model ready to turn frames into poses."""
 
@@ -170,8 +100,6 @@ class Odometry:
         settings: PreprocessSettings | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
-        from .export import fused
-
         device = resolve_device(device, PredictError)
         # an inference copy with the coarse glimpse encoders fused (same outputs, fewer calls)
         self.model = fused(model.to(device)).eval()
@@ -188,9 +116,6 @@ class Odometry:
                         seed: int | None = None) -> "Odometry":
         """Load a checkpoint (a path or a bundled name); ``rollouts`` and ``seed`` replace its
         ``predict_rollouts`` and ``predict_seed`` (how :meth:`predict` samples the policy)."""
-        from .model.factory import build_model
-        from .train.checkpoint import load_checkpoint
-
         resolve_device(device, PredictError)  # before the (slow) load
         path = resolve_checkpoint(path)
         state = load_checkpoint(path)
@@ -252,8 +177,8 @@ class Odometry:
     def _run(self, pairs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Relative vectors ``[B, 6]``, glimpse locations ``[B, T, 2]`` (or None) and
         predicted stds ``[B, 6]`` (or None) of a batch of preprocessed pairs."""
-        out, log_var = _infer(self.model, torch.from_numpy(np.stack(pairs)).to(self.device))
-        sigma = _sigma(log_var, self.target_stats) if log_var is not None else None
+        out, log_var = infer_batch(self.model, torch.from_numpy(np.stack(pairs)).to(self.device))
+        sigma = self.target_stats.std_from_log_var(log_var) if log_var is not None else None
         vec = self.target_stats.denormalize(out.pose.double().cpu().numpy())
         loc = out.locations.cpu().numpy() if getattr(out, "locations", None) is not None else None
         return vec, loc, sigma
@@ -274,9 +199,6 @@ class Odometry:
         total: int | None = None,
     ) -> Prediction:
         """Poses for a whole sequence of frames (paths or arrays); see :class:`Prediction`."""
-        from .geometry import integrate
-        from .progress import progress_bar
-
         self.reset()
         vectors: list[np.ndarray] = []
         locations: list[np.ndarray] = []

@@ -34,7 +34,8 @@ def main() -> None:
     from ramvo.data.targets import integrate_targets
     from ramvo.geometry import invert
     from ramvo.metrics import evaluate
-    from ramvo.predict import Odometry, predict_dataset
+    from ramvo.predict import Odometry
+    from ramvo.train.validate import predict_dataset
 
     base = Odometry.from_checkpoint(args.checkpoint)
     seq = build_cache(args.data, args.seq, settings=base.settings, progress=False)

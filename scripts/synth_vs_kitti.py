@@ -14,8 +14,8 @@ import numpy as np
 
 from ramvo.data.kitti import read_sequence
 from ramvo.data.preprocess import load_gray, preprocess
-from ramvo.data.synth import synthesize
 from ramvo.fileio import atomic_path
+from ramvo.synth import synthesize
 
 
 def main() -> None:

@@ -15,5 +15,5 @@ RESUME=""
 .venv/bin/ramvo train --config ppo-256 --data "$DATA" --split shared-subset --out "$RUN" \
     --epochs 24 --set batch_size=32 --set lr=3e-4 --set rl_lr=1e-5 --set rl_start_epoch=16 \
     --set flip_augment=true --set val_every=2 --set num_workers=0 --no-progress $RESUME
-.venv/bin/python -c "from ramvo.train.checkpoint import strip_checkpoint; strip_checkpoint('$RUN/checkpoints/best.pt', 'ramvo/weights/kitti-subset.pt')"
+.venv/bin/python -c "from ramvo.checkpoint import strip_checkpoint; strip_checkpoint('$RUN/checkpoints/best.pt', 'ramvo/weights/kitti-subset.pt')"
 ls -l ramvo/weights/kitti-subset.pt

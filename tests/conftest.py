@@ -34,7 +34,7 @@ def tiny_overrides(**extra: object) -> list[str]:
 @pytest.fixture(scope="session")
 def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Three synthetic sequences (00, 01 train; 02 val/test) of 12 frames each."""
-    from ramvo.data.synth import synthesize
+    from ramvo.synth import synthesize
 
     root = tmp_path_factory.mktemp("tiny-synth")
     synthesize(root, ["00", "01", "02"], 12, seed=3, workers=1)

@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import tiny_overrides
 
 TINY = [a for o in tiny_overrides() for a in ("--set", o)]
@@ -91,8 +90,8 @@ def bad(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFacto
     import numpy as np
     import torch
 
+    from ramvo.checkpoint import FORMAT_VERSION, load_checkpoint
     from ramvo.configs import get_config
-    from ramvo.train.checkpoint import FORMAT_VERSION, load_checkpoint
     from ramvo.train.trainer import TrainOptions, train
 
     root = tmp_path_factory.mktemp("bad-input")

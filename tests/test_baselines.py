@@ -19,17 +19,17 @@ from ramvo.baselines.classical import (
     rotation_from_tracks,
 )
 from ramvo.baselines.constant import zero_motion
-from ramvo.baselines.deepvo import (
-    DeepVO,
-    deepvo_macs,
-    deepvo_param_count,
-    encoder_shapes,
-    gaussian_nll,
-)
 from ramvo.configs import RamvoConfig
 from ramvo.errors import DataError, ModelError
 from ramvo.geometry import matrix_from_euler, relative_poses
 from ramvo.metrics import evaluate
+from ramvo.model.deepvo import (
+    DeepVO,
+    deepvo_macs,
+    deepvo_param_count,
+    encoder_shapes,
+)
+from ramvo.train.losses import gaussian_nll
 
 torch.set_num_threads(2)
 

@@ -14,7 +14,14 @@ import pytest
 import torch
 
 from ramvo import bench
-from ramvo.bench import BenchOptions, TrainStep, counts, format_table, resolve_config, time_calls
+from ramvo.bench import (
+    BenchOptions,
+    TrainStep,
+    counts,
+    format_table,
+    resolve_config,
+    time_calls,
+)
 from ramvo.cli import main
 from ramvo.configs import PRESETS, get_config
 from ramvo.errors import BenchError, ConfigError
@@ -59,7 +66,7 @@ def test_weight_bytes_count_each_call_of_each_layer():
     assert parts["core"] == t * 4 * sum(lstm)
     assert weight_bytes_per_pair(cfg) == sum(parts.values()) - parts["baseliner"]
     deepvo = get_config("deepvo")
-    from ramvo.baselines.deepvo import deepvo_param_count
+    from ramvo.model.deepvo import deepvo_param_count
 
     assert weight_bytes_per_pair(deepvo) == 4 * deepvo_param_count(deepvo)
 

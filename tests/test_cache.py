@@ -14,13 +14,26 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_kitti import (
+    KITTI,
+    assert_one_line_error,
+    make_kitti,
+    needs_kitti,
+    run_cli,
+    truncate,
+)
 
 from ramvo.data import cache as cache_mod
-from ramvo.data.cache import (CacheBuilder, build_cache, cache_folder_name, dataset_cache_dir, default_cache_dir,
-                              open_cache)
+from ramvo.data.cache import (
+    CacheBuilder,
+    build_cache,
+    cache_folder_name,
+    dataset_cache_dir,
+    default_cache_dir,
+    open_cache,
+)
 from ramvo.data.preprocess import PreprocessSettings, load_gray, preprocess
 from ramvo.errors import CacheError, DataError
-from test_kitti import KITTI, assert_one_line_error, make_kitti, needs_kitti, run_cli, truncate
 
 SMALL = PreprocessSettings(width=120, height=36)
 

@@ -8,15 +8,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_kitti import KITTI, make_kitti, needs_kitti, synthetic_poses
 from torch.utils.data import DataLoader
 
 from ramvo.data.cache import CachedSequence, build_cache
-from ramvo.data.dataset import FLIP_SIGNS, PairDataset, mirror_frames, stats_from_sequences
+from ramvo.data.dataset import (
+    FLIP_SIGNS,
+    PairDataset,
+    mirror_frames,
+    stats_from_sequences,
+)
 from ramvo.data.preprocess import ImageStats, PreprocessSettings
 from ramvo.data.splits import SPLITS, get_split
 from ramvo.data.targets import TargetStats, relative_targets
 from ramvo.errors import DataError
-from test_kitti import KITTI, make_kitti, needs_kitti, synthetic_poses
 
 H, W = 36, 120
 KITTI_P0 = np.array([[718.856, 0, 607.1928, 0], [0, 718.856, 185.2157, 0], [0, 0, 1, 0]])

@@ -7,11 +7,16 @@ import json
 from pathlib import Path
 
 import pytest
-
 from conftest import tiny_overrides
+
 from ramvo.configs import get_config
 from ramvo.errors import ConfigError, DataError, ExperimentError
-from ramvo.experiment import EXPERIMENTS, ExperimentOptions, default_split, run_experiment
+from ramvo.experiment import (
+    EXPERIMENTS,
+    ExperimentOptions,
+    default_split,
+    run_experiment,
+)
 
 # hidden, height and width reach deepvo-small too
 OVERRIDES = tuple(tiny_overrides())
@@ -168,7 +173,7 @@ def test_lost_evaluation_is_redone_without_training(experiments, tiny_data, cach
 
 
 def test_unfinished_run_is_resumed(tiny_data, cache_dir, tmp_path):
-    from ramvo.train.checkpoint import load_checkpoint
+    from ramvo.checkpoint import load_checkpoint
     from ramvo.train.trainer import TrainOptions, train
 
     cfg = get_config("glimpses-8", OVERRIDES).replace(seed=0, epochs=2)

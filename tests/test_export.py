@@ -46,8 +46,8 @@ def real_frames(n: int) -> list[Path]:
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A checkpoint of a randomly initialised small model, saved like `ramvo train` does."""
+    from ramvo.checkpoint import save_checkpoint
     from ramvo.data.preprocess import PreprocessSettings
-    from ramvo.train.checkpoint import save_checkpoint
 
     cfg = small()
     torch.manual_seed(0)

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import tiny_overrides
+
+from ramvo.checkpoint import load_checkpoint, save_checkpoint
 from ramvo.errors import RamvoError
-from ramvo.train.checkpoint import load_checkpoint, save_checkpoint
 
 TINY = [a for o in tiny_overrides() for a in ("--set", o)]
 EPOCHS = 3

@@ -11,7 +11,12 @@ import cv2
 import numpy as np
 import pytest
 
-from ramvo.data.kitti import DEFAULT_RATE_HZ, list_sequences, read_image_folder, read_sequence
+from ramvo.data.kitti import (
+    DEFAULT_RATE_HZ,
+    list_sequences,
+    read_image_folder,
+    read_sequence,
+)
 from ramvo.errors import DataError
 from ramvo.geometry import vector_to_pose
 from ramvo.trajectory import write_kitti

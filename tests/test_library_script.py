@@ -30,7 +30,7 @@ def test_build_cache_from_a_guardless_script_says_what_to_do(tiny_data: Path, tm
 
 def test_synthesize_from_a_guardless_script_says_what_to_do(tmp_path: Path):
     proc = _script(tmp_path, (
-        "from ramvo.data.synth import synthesize\n"
+        "from ramvo.synth import synthesize\n"
         f"synthesize({str(tmp_path / 'data')!r}, ['00'], 4, seed=1, workers=2, progress=False)\n"))
     assert proc.returncode != 0
     assert "__main__" in proc.stderr.splitlines()[-1]

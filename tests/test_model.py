@@ -315,8 +315,8 @@ def test_deterministic_forward_exports_to_onnx():
 
 def test_fused_coarse_encoders_give_the_same_outputs():
     """GlimpseNetwork.fuse runs P2 and P3 as one grouped stack: same outputs, same weights on disk."""
-    from ramvo.export import fused
     from ramvo.model.glimpse import GroupedEncoders
+    from ramvo.model.inference import fused
 
     cfg = get_config("ppo-256", ["height=96", "width=320", "glimpses=3"])
     torch.manual_seed(0)

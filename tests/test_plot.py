@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import tiny_overrides
 from PIL import Image
 
-from conftest import tiny_overrides
 from ramvo.cli import main
 from ramvo.configs import get_config
 from ramvo.errors import PlotError

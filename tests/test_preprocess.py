@@ -8,7 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from ramvo.data.preprocess import ImageStats, PreprocessSettings, load_gray, normalize, preprocess
+from ramvo.data.preprocess import (
+    ImageStats,
+    PreprocessSettings,
+    load_gray,
+    normalize,
+    preprocess,
+)
 from ramvo.errors import DataError
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"

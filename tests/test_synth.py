@@ -10,7 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from ramvo.data.synth import (
+from ramvo.errors import RamvoError, SynthError, TrajectoryError
+from ramvo.geometry import invert
+from ramvo.synth import (
     KITTI_CAMERA,
     Camera,
     Renderer,
@@ -20,10 +22,8 @@ from ramvo.data.synth import (
     sequence_renderer,
     synthesize,
 )
-from ramvo.data.synth_textures import make_textures
-from ramvo.data.synth_world import CLEARANCE, WorldBuilder, path_clearance
-from ramvo.errors import RamvoError, SynthError, TrajectoryError
-from ramvo.geometry import invert
+from ramvo.synth.textures import make_textures
+from ramvo.synth.world import CLEARANCE, WorldBuilder, path_clearance
 from ramvo.trajectory import read_kitti, write_kitti
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"

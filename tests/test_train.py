@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from conftest import tiny_overrides
+
+from ramvo.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from ramvo.configs import RamvoConfig, get_config
 from ramvo.errors import CheckpointError, TrainError
-from ramvo.train.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from ramvo.train.trainer import TrainOptions, train
 
 
@@ -32,7 +32,7 @@ def test_overfits_a_tiny_synthetic_set(tiny_data, cache_dir):
     from ramvo.data.dataset import PairDataset, stats_from_sequences
     from ramvo.data.preprocess import PreprocessSettings
     from ramvo.model.factory import build_model
-    from ramvo.train.trainer import supervised_loss
+    from ramvo.train.losses import supervised_loss
 
     cfg = _cfg("random-8", glimpses=2, hidden=64)
     settings = PreprocessSettings(width=cfg.width, height=cfg.height)

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from ramvo.data.synth import synthesize
+    from ramvo.synth import synthesize
 
     start = time.perf_counter()
     folders = synthesize(

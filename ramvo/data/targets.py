@@ -76,6 +76,13 @@ class TargetStats:
         """``v * std + mean`` over the last axis ``[..., 6]``."""
         return np.asarray(vectors, dtype=np.float64) * self.std + self.mean
 
+    def std_from_log_var(self, log_var: Any) -> np.ndarray:
+        """Standard deviations in the targets' units from the log-variance ``[M, 6]`` of the
+        normalised targets (a tensor or an array), float64."""
+        if hasattr(log_var, "detach"):
+            log_var = log_var.detach().double().cpu().numpy()
+        return np.exp(0.5 * np.asarray(log_var, np.float64)) * self.std
+
     def to_dict(self) -> dict[str, list[float]]:
         return {"mean": self.mean.tolist(), "std": self.std.tolist()}
 

@@ -33,36 +33,11 @@ import torch.nn as nn
 
 from ramvo.configs import RamvoConfig
 from ramvo.errors import ModelError
+from ramvo.model.base import RamvoOutput, VOModel, trace_cost
 from ramvo.model.core import Core
 from ramvo.model.glimpse import GlimpseNetwork
 from ramvo.model.locator import Baseliner, Locator, gaussian_log_prob
 from ramvo.model.regressor import Regressor
-
-
-class RamvoOutput(NamedTuple):
-    """What one forward pass returns (T glimpses, A policy actions).
-
-    A is T-1 for the learned policy (T when it also places the first glimpse,
-    ``first_location="policy"``) and 0 for the others.
-    """
-
-    pose: torch.Tensor
-    """``[B, 6]`` relative pose (roll, pitch, yaw, x, y, z), in the training targets' units."""
-    locations: torch.Tensor
-    """``[B, T, 2]`` where each glimpse looked, (x, y) in [-1, 1] (l_0 .. l_{T-1})."""
-    actions: torch.Tensor
-    """``[B, A, 2]`` the policy's samples for l_1 .. l_{T-1}, before clamping to [-1, 1]."""
-    log_probs: torch.Tensor
-    """``[B, A]`` log pi(action | state); its gradient reaches the locator only."""
-    baselines: torch.Tensor
-    """``[B, A]`` critic values b_t; their gradient reaches the baseliner only."""
-    states: torch.Tensor
-    """``[B, A, H]`` the detached top-LSTM states that produced each action (h_0 .. h_{T-2},
-    preceded by the empty state when the policy places the first glimpse)."""
-    means: torch.Tensor
-    """``[B, A, 2]`` policy means."""
-    stds: torch.Tensor
-    """``[B, A, 2]`` policy standard deviations."""
 
 
 def halton(index: int, base: int) -> float:
@@ -100,7 +75,7 @@ class PolicyNoise(NamedTuple):
     """``[N, T, 2]`` standard normal."""
 
 
-class RamVO(nn.Module):
+class RamVO(VOModel):
     """The RAM-VO model built from a :class:`RamvoConfig`.
 
     Parts, named after the paper: ``glimpse`` (sensor + 3 CNN pipelines +
@@ -312,9 +287,39 @@ class RamVO(nn.Module):
         """Parameters the paper counts: glimpse network + core + regressor."""
         return sum(p.numel() for p in self.supervised_parameters())
 
-    def total_param_count(self) -> int:
-        """Every parameter, locator and baseliner included."""
-        return sum(p.numel() for p in self.parameters())
+    # ---- cost (see VOModel) -----------------------------------------------
+    PARTS = ("glimpse", "core", "locator", "baseliner", "regressor")
+
+    @classmethod
+    def cost_by_part(cls, cfg: RamvoConfig) -> tuple[dict[str, int], dict[str, int]]:
+        """Multiply-accumulates and weight bytes of one batch-1 :meth:`infer`, per part
+        (:data:`PARTS`), traced on a model built on the ``meta`` device."""
+        with torch.device("meta"):
+            model = cls(cfg)
+        pair = torch.zeros(1, 2, cfg.height, cfg.width, device="meta")
+        return trace_cost(model, cls.PARTS, lambda: model.infer(pair))
+
+    @classmethod
+    def param_counts(cls, cfg: RamvoConfig) -> dict[str, int]:
+        with torch.device("meta"):
+            model = cls(cfg)
+        return {"params": model.paper_param_count(), "params_total": model.total_param_count()}
+
+    @classmethod
+    def macs_per_pair(cls, cfg: RamvoConfig) -> int:
+        macs, _ = cls.cost_by_part(cfg)
+        return sum(v for k, v in macs.items() if k != "baseliner")
+
+    @classmethod
+    def weight_bytes_per_pair(cls, cfg: RamvoConfig) -> int:
+        _, weights = cls.cost_by_part(cfg)
+        return sum(v for k, v in weights.items() if k != "baseliner")
+
+    @classmethod
+    def data_fraction(cls, cfg: RamvoConfig) -> float:
+        """T * scales * patch^2 / (H * W): 0.0569 for 8 glimpses of 3 x 32 x 32 on 1200 x 360
+        (the paper's 5.7 %)."""
+        return cfg.glimpses * cfg.scales * cfg.patch * cfg.patch / (cfg.height * cfg.width)
 
 
 __all__ = ["RamVO", "RamvoOutput"]

@@ -29,19 +29,9 @@ import torch
 from torch import Tensor
 
 from ..configs import RamvoConfig
+from .losses import gaussian_nll, supervised_loss
 from .ppo import PPOMemory, ppo_refine
 from .reinforce import leave_one_out, normalise, reinforce_losses, reward_from_loss
-
-
-def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Tensor, Tensor, Tensor]:
-    """Per-sample ``L = MSE(xyz) + k MSE(rpy)``. ``[B,6], [B,6] -> ([B], [B], [B])``.
-
-    Returns (L, translation part, rotation part).
-    """
-    err = (pred - target) ** 2
-    rot = err[:, :3].mean(dim=1)
-    trans = err[:, 3:].mean(dim=1)
-    return trans + rot_weight * rot, trans, rot
 
 
 def rollouts_of(cfg: Any) -> int:
@@ -143,8 +133,6 @@ class HybridStep:
         advantage = leave_one_out(reward, K) if K > 1 else None
         logs: dict[str, float] = {}
         if log_var.numel() > 0:  # ESP-VO: the Gaussian NLL trains the pose and its variance
-            from ..baselines.deepvo import gaussian_nll
-
             loss_sup = gaussian_nll(pose, log_var, target).mean()
             logs["nll"] = float(loss_sup.detach())
             logs["log_var"] = float(log_var.mean().detach())

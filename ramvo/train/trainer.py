@@ -41,13 +41,13 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from ..configs import RamvoConfig
 from ..device import resolve_device
 from ..errors import ConfigError, TrainError
 from ..fileio import atomic_open, check_output_dir
 from . import distributed as D
-from .checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
-from .step import HybridStep, _Forward, supervised_loss  # noqa: F401 (supervised_loss re-exported)
+from .step import HybridStep, _Forward
 
 log = logging.getLogger(__name__)
 
@@ -401,10 +401,10 @@ class Trainer:
     @torch.no_grad()
     def validate(self) -> dict[str, Any]:
         from ..data.targets import integrate_targets
-        from ..metrics import evaluate
-        from ..predict import predict_dataset
-        from ..trajectory import write_kitti
         from ..geometry import invert
+        from ..metrics import evaluate
+        from ..trajectory import write_kitti
+        from .validate import predict_dataset
 
         self.model.eval()
         per_seq: dict[str, Any] = {}

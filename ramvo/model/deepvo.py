@@ -34,7 +34,7 @@ clips; :meth:`DeepVO.forward_sequence` does that for a whole clip
 
 ESP-VO's uncertainty (Wang et al., IJRR 2018) is available as an option: with
 ``uncertainty=True`` a second linear head predicts the log-variance of each pose
-component and :func:`gaussian_nll` is the matching loss.
+component and :func:`ramvo.train.losses.gaussian_nll` is the matching loss.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ import torch.nn as nn
 
 from ..configs import RamvoConfig
 from ..errors import ModelError
-from ..model.ramvo import RamvoOutput
+from .base import RamvoOutput, VOModel
 
 __all__ = [
     "ConvSpec",
@@ -56,7 +56,6 @@ __all__ = [
     "encoder_shapes",
     "deepvo_param_count",
     "deepvo_macs",
-    "gaussian_nll",
 ]
 
 LEAKY_SLOPE = 0.1
@@ -159,21 +158,6 @@ def deepvo_macs(cfg: RamvoConfig, uncertainty: bool = False) -> int:
     return total + heads * POSE_DIM * H
 
 
-def gaussian_nll(pred: torch.Tensor, log_var: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Per-sample Gaussian negative log-likelihood with a learned diagonal variance.
-
-    ``0.5 * sum_i (exp(-s_i) (pred_i - target_i)^2 + s_i)`` with ``s = log_var``,
-    summed over the 6 pose components (the constant ``3 log 2 pi`` is dropped).
-    ``pred, log_var, target [B, 6] -> [B]``. The variance weighs each component,
-    so no rotation weight is needed.
-    """
-    if not pred.shape == log_var.shape == target.shape:
-        raise ModelError(f"gaussian_nll needs equal shapes, got pred {list(pred.shape)}, "
-                         f"log_var {list(log_var.shape)}, target {list(target.shape)}")
-    err = (pred - target) ** 2
-    return 0.5 * (torch.exp(-log_var) * err + log_var).sum(dim=-1)
-
-
 def _conv_block(c_in: int, spec: ConvSpec, batch_norm: bool) -> nn.Sequential:
     conv = nn.Conv2d(c_in, spec.out_channels, spec.kernel, spec.stride, spec.kernel // 2,
                      bias=not batch_norm)
@@ -184,7 +168,7 @@ def _conv_block(c_in: int, spec: ConvSpec, batch_norm: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class DeepVO(nn.Module):
+class DeepVO(VOModel):
     """DeepVO built from a :class:`RamvoConfig` (``model="deepvo"``).
 
     Uses ``cfg.height``, ``cfg.width`` (input size), ``cfg.hidden`` (LSTM
@@ -337,19 +321,17 @@ class DeepVO(nn.Module):
         out, state = self.lstm(features, state)  # [B, N-1, hidden]
         return self.head(out), state
 
-    # ---- for the trainer ----------------------------------------------------
-    def supervised_parameters(self) -> list[nn.Parameter]:
-        """Every parameter: all of DeepVO is trained by the pose loss."""
-        return list(self.parameters())
+    # ---- cost (see VOModel): analytic -------------------------------------
+    @classmethod
+    def param_counts(cls, cfg: RamvoConfig) -> dict[str, int]:
+        n = deepvo_param_count(cfg, uncertainty=cfg.uncertainty)
+        return {"params": n, "params_total": n}
 
-    def policy_parameters(self) -> list[nn.Parameter]:
-        """None: DeepVO has no attention policy."""
-        return []
+    @classmethod
+    def macs_per_pair(cls, cfg: RamvoConfig) -> int:
+        return deepvo_macs(cfg, uncertainty=cfg.uncertainty)
 
-    def paper_param_count(self) -> int:
-        """All parameters (the comparison counts the whole network)."""
-        return sum(p.numel() for p in self.parameters())
-
-    def total_param_count(self) -> int:
-        """All parameters (same as :meth:`paper_param_count`)."""
-        return sum(p.numel() for p in self.parameters())
+    @classmethod
+    def weight_bytes_per_pair(cls, cfg: RamvoConfig) -> int:
+        """Each float32 weight read once per pair (one LSTM step)."""
+        return 4 * deepvo_param_count(cfg, uncertainty=cfg.uncertainty)

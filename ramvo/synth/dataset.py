@@ -9,8 +9,8 @@
 
 The street (road with lane markings and sidewalks, facades, parked cars,
 poles, trees, distant towers, sky) follows the trajectory and is built in
-chunks seeded by ``(seed, sequence, chunk)``: see :mod:`ramvo.data.synth_world`.
-Frames are rendered by :mod:`ramvo.data.synth_render`. The same arguments give
+chunks seeded by ``(seed, sequence, chunk)``: see :mod:`ramvo.synth.world`.
+Frames are rendered by :mod:`ramvo.synth.render`. The same arguments give
 byte-identical files; every file is written atomically, so an interrupted run
 can simply be run again.
 """
@@ -30,8 +30,8 @@ import numpy as np
 
 from ..errors import RamvoError, SynthError
 from ..fileio import atomic_open, atomic_path, check_output_dir
-from .synth_render import KITTI_CAMERA, Camera, Renderer, render
-from .synth_world import LOOKAHEAD, World, build_world, car_trajectory, smooth_noise
+from .render import KITTI_CAMERA, Camera, Renderer, render
+from .world import LOOKAHEAD, World, build_world, car_trajectory, smooth_noise
 
 logger = logging.getLogger(__name__)
 
@@ -248,9 +248,9 @@ def _mp_context():  # type: ignore[no-untyped-def]
 
 
 def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, progress: bool) -> Path:
-    from ..progress import progress_bar
-
     from ramvo.trajectory import write_kitti
+
+    from ..progress import progress_bar
 
     seq_dir = root / "sequences" / plan.name
     image_dir = seq_dir / "image_0"

@@ -33,8 +33,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from ..errors import CheckpointError
-from ..fileio import atomic_path
+from .errors import CheckpointError
+from .fileio import atomic_path
 
 FORMAT_VERSION = 1
 KIND = "ramvo-checkpoint"

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .synth_textures import ROAD_HALF_WIDTH, Tile, make_textures, tile_index
+from .textures import ROAD_HALF_WIDTH, Tile, make_textures, tile_index
 
 logger = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Rasterise a :class:`~ramvo.data.synth_world.World` through a pinhole camera.
+"""Rasterise a :class:`~ramvo.synth.world.World` through a pinhole camera.
 
 Per frame, every visible polygon is clipped to the near plane, projected, and
 filled (``cv2.fillConvexPoly``) into a mask the size of its screen bounding
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .synth_textures import TILE_WIDTH, Tile
-from .synth_world import World
+from .textures import TILE_WIDTH, Tile
+from .world import World
 
 logger = logging.getLogger(__name__)
 
