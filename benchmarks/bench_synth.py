@@ -27,9 +27,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ramvo.parallel import fresh_context
 from ramvo.synth.dataset import (
     _encode_png,
-    _mp_context,
     _render_job,
     _worker_init,
     _write_sequence,
@@ -58,7 +58,7 @@ def throughput(frames: int, workers: int, seed: int = 0) -> tuple[float, float, 
             (k, plan.poses[k], float(plan.exposure[k]), tuple(int(o) for o in plan.noise_offsets[k]), f"{tmp}/{k:06d}.png")
             for k in range(frames)
         ]
-        with ProcessPoolExecutor(workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(renderer,)) as pool:
+        with ProcessPoolExecutor(workers, mp_context=fresh_context(), initializer=_worker_init, initargs=(renderer,)) as pool:
             list(pool.map(_render_job, jobs[: 2 * workers]))  # start and warm up the workers
             t1 = time.perf_counter()
             list(pool.map(_render_job, jobs, chunksize=4))

@@ -33,7 +33,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from .errors import CheckpointError
+from .errors import CheckpointError, first_line
 from .fileio import atomic_path
 
 FORMAT_VERSION = 1
@@ -77,7 +77,7 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str = "cpu") -> 
             ) from None
         raise CheckpointError(f"checkpoint {p} is not a ramvo checkpoint (unreadable or damaged file)") from None
     except Exception as exc:  # noqa: BLE001 - torch raises many types for garbage input
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        first = first_line(exc)
         raise CheckpointError(f"checkpoint {p} is not a ramvo checkpoint (unreadable: {first})") from None
     if not isinstance(state, dict) or state.get("kind") != KIND:
         raise CheckpointError(f"{p} is a torch file but not a ramvo checkpoint (no kind={KIND!r})")

@@ -14,8 +14,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .baselines.constant import constant_motion, mean_step_length
+from .configs import get_config
+from .data.kitti import read_sequence
+from .data.preprocess import load_gray, preprocess
 from .errors import ConfigError
 from .fileio import check_output_dir, read_json, write_json
+from .geometry import rebase
+from .metrics import evaluate
+from .plots.glimpses import plot_glimpses, plot_heatmap
+from .plots.trajectories import plot_trajectories
+from .predict import Odometry
+from .synth import synthesize
+from .train.trainer import TrainOptions, train
+from .trajectory import write_kitti
 
 log = logging.getLogger(__name__)
 
@@ -42,19 +54,6 @@ def run_demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the whole demo in ``out``; see the module docstring."""
-    from .baselines.constant import constant_motion, mean_step_length
-    from .configs import get_config
-    from .data.kitti import read_sequence
-    from .data.preprocess import load_gray, preprocess
-    from .synth import synthesize
-    from .geometry import invert
-    from .metrics import evaluate
-    from .plots.glimpses import plot_glimpses, plot_heatmap
-    from .plots.trajectories import plot_trajectories
-    from .predict import Odometry
-    from .train.trainer import TrainOptions, train
-    from .trajectory import write_kitti
-
     t0 = time.monotonic()
     cfg = get_config("demo", list(overrides))  # a bad --set or --epochs fails before any work
     if epochs is not None and epochs < 1:
@@ -91,7 +90,7 @@ def run_demo(
     log.info("[4/4] evaluating against ground truth and constant motion")
     gt = seq.poses
     assert gt is not None
-    gt = invert(gt[0])[None] @ gt
+    gt = rebase(gt)
     train_poses = [read_sequence(data, n).poses for n in train_names]
     const = constant_motion(len(gt), mean_step_length([p for p in train_poses if p is not None]))
     write_kitti(out / "pred" / f"{test_name}_constant.txt", const)

@@ -8,6 +8,13 @@ them into one line on stderr and exit status 1.
 from __future__ import annotations
 
 
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none): what a
+    one-line error quotes of an exception raised by a library ramvo calls."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 class RamvoError(Exception):
     """Base class of all errors raised on purpose by ramvo."""
 

@@ -31,20 +31,18 @@ import io
 import logging
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 import torch.nn as nn
 
-from .errors import ExportError
+from .configs import RamvoConfig
+from .data.preprocess import ImageStats, PreprocessSettings
+from .data.targets import TargetStats
+from .errors import ExportError, first_line
 from .fileio import atomic_path, check_output_path
 from .model.inference import Inference, InferenceOutput, fused, has_uncertainty_head
 from .predict import Odometry
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .configs import RamvoConfig
-    from .data.preprocess import ImageStats, PreprocessSettings
-    from .data.targets import TargetStats
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +122,7 @@ def _export(model: nn.Module, f: Any, batch: int = 1) -> None:
     except ExportError:
         raise
     except Exception as exc:  # noqa: BLE001 - the exporter raises many types
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        first = first_line(exc)
         raise ExportError(f"ONNX export of config {cfg.name!r} failed: {first}") from None
     finally:
         model.train(was_training)
@@ -204,7 +202,7 @@ class OnnxModel(nn.Module):
             self.session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
         except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types
             where = "" if isinstance(source, bytes) else f" {source}"
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            first = first_line(exc)
             raise ExportError(f"onnxruntime cannot load the ONNX model{where}: {first}") from None
         outputs = [o.name for o in self.session.get_outputs()]
         self.log_var_head: str | None = "log_var" if "log_var" in outputs else None

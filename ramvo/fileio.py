@@ -16,7 +16,6 @@ from typing import IO, Iterable, Iterator, Mapping
 
 from .errors import RamvoError
 
-
 _EXAMPLES = (("figure", "figure.png"), ("gif", "pairs.gif"), ("onnx", "model.onnx"),
              ("glimpse", "glimpses.csv"), ("uncertainty", "sigma.csv"))
 """An example file name for each kind of output, for the error that got a folder."""

@@ -40,6 +40,7 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "compose",
     "invert",
+    "rebase",
     "relative",
     "relative_poses",
     "integrate",
@@ -91,6 +92,13 @@ def invert(T: np.ndarray) -> np.ndarray:
     out[..., 3, 3] = 1.0
     return out
 
+
+
+def rebase(poses: np.ndarray) -> np.ndarray:
+    """Poses ``[N, 4, 4]`` re-expressed in the frame of the first, so that it is the identity
+    (``inv(P_0) @ P_k``), as trajectories are compared and written."""
+    poses = _as_array(poses, (4, 4), "poses")
+    return invert(poses[0])[None] @ poses
 
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Pose of ``b`` seen from ``a``: ``inv(a) @ b``, shapes ``[..., 4, 4]``."""

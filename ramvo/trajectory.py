@@ -28,7 +28,12 @@ import numpy as np
 
 from .errors import TrajectoryError
 from .fileio import atomic_open, check_output_path
-from .geometry import matrix_from_quat, quat_from_matrix, rotation_defect, to_homogeneous
+from .geometry import (
+    matrix_from_quat,
+    quat_from_matrix,
+    rotation_defect,
+    to_homogeneous,
+)
 
 logger = logging.getLogger(__name__)
 

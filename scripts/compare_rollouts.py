@@ -32,7 +32,7 @@ def main() -> None:
     from ramvo.data.cache import build_cache
     from ramvo.data.dataset import PairDataset
     from ramvo.data.targets import integrate_targets
-    from ramvo.geometry import invert
+    from ramvo.geometry import rebase
     from ramvo.metrics import evaluate
     from ramvo.predict import Odometry
     from ramvo.train.validate import predict_dataset
@@ -41,7 +41,7 @@ def main() -> None:
     seq = build_cache(args.data, args.seq, settings=base.settings, progress=False)
     if seq.poses is None:
         raise SystemExit(f"sequence {args.seq} has no poses/{args.seq}.txt to compare with")
-    gt = invert(seq.poses[0])[None] @ seq.poses
+    gt = rebase(seq.poses)
     ds = PairDataset([seq], base.image_stats, base.target_stats)
     print(f"{args.checkpoint} on {args.seq} ({len(ds)} pairs), {torch.get_num_threads()} thread(s)\n")
     print("| rollouts K | seed | loss | ATE m | RPE trans m | RPE rot deg | t_rel % | r_rel deg/100m | s |")

@@ -46,6 +46,8 @@ from typing import Iterable, Union
 import cv2
 import numpy as np
 
+from ..data.kitti import read_sequence
+from ..data.preprocess import to_gray
 from ..errors import DataError
 from ..geometry import integrate, relative_poses
 
@@ -243,8 +245,6 @@ def rotation_from_tracks(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
 
 
 def _gray(frame: Frame) -> np.ndarray:
-    from ..data.preprocess import to_gray
-
     return to_gray(frame)
 
 
@@ -378,8 +378,6 @@ def classical_trajectory(root: str | Path, sequence: str, use_gt_scale: bool = T
     (monocular scale from ground truth); without it every step has length 1.
     ``max_frames`` keeps only the first frames.
     """
-    from ..data.kitti import read_sequence
-
     seq = read_sequence(root, sequence)
     frames = seq.frames[:max_frames] if max_frames is not None else seq.frames
     scale = None

@@ -216,15 +216,15 @@ def _parse_pred(spec: str) -> tuple[str, Path]:
 
 def _trajectories(args: argparse.Namespace) -> None:
     from ramvo.errors import PlotError
-    from ramvo.geometry import invert
     from ramvo.plots.trajectories import plot_trajectories
+    from ramvo.geometry import rebase
     from ramvo.trajectory import read_kitti
 
     def load(path: Path, what: str) -> Any:
         if not path.exists():
             raise PlotError(f"{what} {path} does not exist")
         poses = read_kitti(path)
-        return invert(poses[0])[None] @ poses
+        return rebase(poses)
 
     gt = load(Path(args.gt), "--gt")
     preds: dict[str, Any] = {}

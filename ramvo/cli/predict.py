@@ -137,10 +137,10 @@ def _check_video(path) -> None:  # type: ignore[no-untyped-def]
 
 def write_glimpses(path, locations, height: int, width: int) -> None:  # type: ignore[no-untyped-def]
     """CSV of glimpse locations: normalised (x, y) in [-1, 1] and pixel centres."""
+    import torch
+
     from ramvo.fileio import atomic_open
     from ramvo.model.glimpse import location_to_pixels
-
-    import torch
 
     px = location_to_pixels(torch.as_tensor(locations), height, width).numpy()
     with atomic_open(path) as fh:

@@ -33,7 +33,6 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ramvo.configs import get_config
-
     from ramvo.data.splits import get_split
     from ramvo.fileio import check_output_dir
 

@@ -51,6 +51,8 @@ import numpy as np
 
 from ..errors import CacheError, DataError, RamvoError
 from ..fileio import check_output_dir, read_json, write_json
+from ..parallel import init_worker
+from ..progress import progress_bar
 from .kitti import KittiSequence, read_sequence
 from .preprocess import PreprocessSettings, load_gray, preprocess
 
@@ -266,12 +268,6 @@ def open_cache(
 # ---------------------------------------------------------------- building
 
 
-def _init_worker() -> None:
-    import cv2
-
-    cv2.setNumThreads(1)
-
-
 def _in_worker_bootstrap() -> bool:
     """Whether this process is a pool worker still importing its parent's main script (the
     script had no ``if __name__ == "__main__":`` guard, so its top level runs again here)."""
@@ -435,7 +431,6 @@ class CacheBuilder:
                 for i in sorted(todo)
             ]
 
-            from ..progress import progress_bar
 
             with progress_bar(total=n, initial=already, unit="frame", desc=f"sequence {name}",
                               disable=not self.progress) as bar:
@@ -505,7 +500,7 @@ class CacheBuilder:
         if self._pool is None:
             method = "forkserver" if sys.platform.startswith("linux") else "spawn"
             self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context(method), initializer=_init_worker
+                max_workers=self.workers, mp_context=multiprocessing.get_context(method), initializer=init_worker
             )
         queue = list(jobs)
         pending: set[Future[tuple[int, list[tuple[int, int]]]]] = set()

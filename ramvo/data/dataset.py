@@ -47,9 +47,9 @@ import torch
 from torch.utils.data import Dataset
 
 from ..errors import DataError
+from ..geometry import invert, pose_to_vector, vector_to_pose
 from .cache import CachedSequence
 from .preprocess import ImageStats, normalize
-from ..geometry import invert, pose_to_vector, vector_to_pose
 from .targets import TargetStats, relative_targets
 
 logger = logging.getLogger(__name__)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, TrajectoryError
+from ..trajectory import read_kitti
 
 logger = logging.getLogger(__name__)
 
@@ -218,8 +219,6 @@ def read_sequence(root: str | Path, name: str) -> KittiSequence:
     poses_path = root / "poses" / f"{name}.txt"
     poses: np.ndarray | None = None
     if poses_path.is_file():
-        from ..trajectory import read_kitti
-
         try:
             poses = read_kitti(poses_path)
         except TrajectoryError as exc:

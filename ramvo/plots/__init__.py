@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from ..fileio import atomic_path
 
 FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg", ".jpg": "jpg", ".jpeg": "jpg"}
 """File suffixes written in their own format; any other name gets PNG."""
@@ -22,7 +23,6 @@ def save_png(fig: Any, out: str | os.PathLike[str]) -> Path:
     PNG unless the name ends in .pdf, .svg or .jpg (:func:`figure_format`)."""
     import matplotlib.pyplot as plt
 
-    from ..fileio import atomic_path
 
     target = Path(out)
     with atomic_path(target) as tmp:

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 
 from ..fileio import atomic_path
 from ..metrics import KittiOdometryResult
+from . import figure_format
 
 logger = logging.getLogger(__name__)
 
@@ -29,8 +30,6 @@ R_COLOR = "#ff7f0e"
 
 def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 150) -> Path:
     """Write ``fig`` to ``path`` atomically (PNG unless the suffix names another format); return the path."""
-    from . import figure_format
-
     FigureCanvasAgg(fig)
     target = Path(path)
     with atomic_path(target) as tmp:

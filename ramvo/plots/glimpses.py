@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.glimpse import location_to_pixels
 from . import save_png
 
 SCALE_COLOURS = ("#ff2d2d", "#ffb000", "#2dd4ff")
@@ -16,7 +17,6 @@ SCALE_COLOURS = ("#ff2d2d", "#ffb000", "#2dd4ff")
 def _pixels(locations: np.ndarray, height: int, width: int) -> np.ndarray:
     import torch
 
-    from ..model.glimpse import location_to_pixels
 
     return location_to_pixels(torch.as_tensor(np.asarray(locations, dtype=np.float32)), height, width).numpy()
 

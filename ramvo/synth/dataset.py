@@ -30,6 +30,10 @@ import numpy as np
 
 from ..errors import RamvoError, SynthError
 from ..fileio import atomic_open, atomic_path, check_output_dir
+from ..geometry import rebase
+from ..parallel import fresh_context, init_worker
+from ..progress import progress_bar
+from ..trajectory import read_kitti, write_kitti
 from .render import KITTI_CAMERA, Camera, Renderer, render
 from .world import LOOKAHEAD, World, build_world, car_trajectory, smooth_noise
 
@@ -123,9 +127,7 @@ def _frame_params(seed: int, seq: int, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _relative_to_first(poses: np.ndarray) -> np.ndarray:
-    from ramvo.geometry import invert
-
-    return invert(poses[0])[None] @ poses
+    return rebase(poses)
 
 
 def plan_sequence(
@@ -217,9 +219,7 @@ _WORKER: dict[str, object] = {}
 
 
 def _worker_init(renderer: Renderer) -> None:
-    import cv2
-
-    cv2.setNumThreads(1)  # one thread per worker process
+    init_worker()
     _WORKER["renderer"] = renderer
 
 
@@ -240,18 +240,7 @@ def _clean_stale(image_dir: Path, frames: int) -> None:
             p.unlink(missing_ok=True)
 
 
-def _mp_context():  # type: ignore[no-untyped-def]
-    """Fresh worker processes (no inherited OpenCV or torch thread pools): forkserver, else spawn."""
-    import multiprocessing as mp
-
-    return mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-
-
 def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, progress: bool) -> Path:
-    from ramvo.trajectory import write_kitti
-
-    from ..progress import progress_bar
-
     seq_dir = root / "sequences" / plan.name
     image_dir = seq_dir / "image_0"
     try:
@@ -282,7 +271,7 @@ def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, pro
         else:
             try:
                 with ProcessPoolExecutor(
-                    workers, mp_context=_mp_context(), initializer=_worker_init, initargs=(renderer,)
+                    workers, mp_context=fresh_context(), initializer=_worker_init, initargs=(renderer,)
                 ) as pool:
                     for _ in pool.map(_render_job, jobs, chunksize=4):
                         bar.update(1)
@@ -321,8 +310,6 @@ def synthesize(
     workers = _check_int(workers, "workers", 1)
     file_poses = None
     if poses_file is not None:
-        from ramvo.trajectory import read_kitti
-
         file_poses = read_kitti(poses_file)
         if len(file_poses) < frames:
             raise SynthError(

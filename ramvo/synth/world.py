@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ramvo.geometry import matrix_from_euler
+
 from .textures import ROAD_HALF_WIDTH, Tile, make_textures, tile_index
 
 logger = logging.getLogger(__name__)
@@ -131,8 +133,6 @@ def car_trajectory(frames: int, seed: int = 0, sequence: int = 0) -> np.ndarray:
     degree; the camera stays ``CAMERA_HEIGHT`` above the flat ground. Frame ``k``
     depends only on ``(seed, sequence, k)``: a longer trajectory extends a shorter one.
     """
-    from ramvo.geometry import matrix_from_euler
-
     n = int(frames)
     speed = _smooth_knots(_knot_values(seed, sequence, _SALT_SPEED, n // 30 + 2, 0.3, 1.5), 30, n)
     rate = _cap_curvature(_yaw_rates(seed, sequence, n), speed)

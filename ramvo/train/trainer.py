@@ -43,11 +43,22 @@ from torch import Tensor
 
 from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from ..configs import RamvoConfig
+from ..data.cache import build_cache
+from ..data.dataset import PairDataset, stats_from_sequences
+from ..data.preprocess import PreprocessSettings
+from ..data.splits import get_split
+from ..data.targets import integrate_targets
 from ..device import resolve_device
-from ..errors import ConfigError, TrainError
+from ..errors import ConfigError, TrainError, first_line
 from ..fileio import atomic_open, check_output_dir
+from ..geometry import rebase
+from ..metrics import evaluate
+from ..model.factory import build_model
+from ..progress import progress_bar
+from ..trajectory import write_kitti
 from . import distributed as D
 from .step import HybridStep, _Forward
+from .validate import predict_dataset
 
 log = logging.getLogger(__name__)
 
@@ -144,11 +155,6 @@ class Trainer:
                 stale.unlink(missing_ok=True)
 
     def _load_data(self) -> None:
-        from ..data.cache import build_cache
-        from ..data.dataset import PairDataset, stats_from_sequences
-        from ..data.preprocess import PreprocessSettings
-        from ..data.splits import get_split
-
         split = get_split(self.opt.split, self.opt.data)
         self.split = split
         progress = self.opt.progress and self.dist.is_main
@@ -179,8 +185,6 @@ class Trainer:
             raise TrainError("the training split has no frame pairs")
 
     def _build(self) -> None:
-        from ..model.factory import build_model
-
         torch.manual_seed(self.cfg.seed)
         np.random.seed(self.cfg.seed % (2**32))
         self.model = build_model(self.cfg).to(self.device)
@@ -192,7 +196,7 @@ class Trainer:
             except RuntimeError as exc:
                 raise TrainError(
                     f"--init-from {self.opt.init_from}: weights do not fit config {self.cfg.name} "
-                    f"({str(exc).splitlines()[0]})"
+                    f"({first_line(exc)})"
                 ) from None
         forward: Any = _Forward(self.model)
         if self.dist.enabled:
@@ -354,8 +358,6 @@ class Trainer:
             )
 
     def train_epoch(self) -> dict[str, float]:
-        from ..progress import progress_bar
-
         self.model.train()
         batches = self._batches()
         start = self.batch
@@ -400,12 +402,6 @@ class Trainer:
     # ------------------------------------------------------------- validation
     @torch.no_grad()
     def validate(self) -> dict[str, Any]:
-        from ..data.targets import integrate_targets
-        from ..geometry import invert
-        from ..metrics import evaluate
-        from ..trajectory import write_kitti
-        from .validate import predict_dataset
-
         self.model.eval()
         per_seq: dict[str, Any] = {}
         (self.run_dir / "val").mkdir(exist_ok=True)
@@ -413,7 +409,7 @@ class Trainer:
             vectors, loss = predict_dataset(self.model, ds, self.target_stats, self.device, batch_size=16)
             pred = integrate_targets(vectors)
             gt = ds.sequences[0].poses
-            gt = invert(gt[0])[None] @ gt
+            gt = rebase(gt)
             res = evaluate(gt, pred, align="se3").to_dict()
             res["loss"] = loss
             per_seq[name] = res
