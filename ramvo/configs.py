@@ -102,6 +102,10 @@ class RamvoConfig:
     # ---- optimisation -------------------------------------------------------
     epochs: int = 400
     """Training epochs (no early stopping, no learning-rate decay)."""
+    budget_cpu_s: float = 0.0
+    """Training budget in CPU seconds (every thread of the training process, training epochs only,
+    validation excluded): training ends with the epoch that reaches it, before ``epochs`` if need
+    be (0 = no budget). ``ramvo experiment budget`` gives each model the same budget."""
     batch_size: int = 128
     """Image pairs per supervised update."""
     lr: float = 1e-4
@@ -186,7 +190,7 @@ class RamvoConfig:
                 fail(f"{key}={getattr(self, key)} must be >= 1")
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
-                    "photometric_augment"):
+                    "photometric_augment", "budget_cpu_s"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):

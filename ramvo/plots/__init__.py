@@ -23,7 +23,6 @@ def save_png(fig: Any, out: str | os.PathLike[str]) -> Path:
     PNG unless the name ends in .pdf, .svg or .jpg (:func:`figure_format`)."""
     import matplotlib.pyplot as plt
 
-
     target = Path(out)
     with atomic_path(target) as tmp:
         fig.savefig(tmp, format=figure_format(target))

@@ -434,6 +434,16 @@ class Trainer:
         return "val_loss", val.get("val_loss")
 
     # ------------------------------------------------------------------- main
+    def cpu_seconds(self) -> float:
+        """CPU seconds spent in the training epochs of the run so far (its history)."""
+        return sum(float(r.get("cpu_seconds", 0.0)) for r in self.history)
+
+    def budget_spent(self, pending: float = 0.0) -> bool:
+        """Whether the run has used its ``budget_cpu_s`` (with ``pending`` seconds of an epoch
+        not yet in the history)."""
+        budget = self.cfg.budget_cpu_s
+        return budget > 0 and self.cpu_seconds() + pending >= budget
+
     def run(self) -> TrainResult:
         self._prepare_run_dir()
         self._load_data()
@@ -473,17 +483,20 @@ class Trainer:
             except ValueError:  # not the main thread
                 pass
         try:
-            while self.epoch < self.epochs:
-                t0 = time.monotonic()
+            while self.epoch < self.epochs and not self.budget_spent():
+                t0, c0 = time.monotonic(), time.process_time()
                 rl_this_epoch = self.rl_active()
                 train_logs = self.train_epoch()
+                cpu_seconds = time.process_time() - c0
                 closing = (self.epoch, self.batch, dict(self.best), len(self.history), self._boundary_rng)
                 self.epoch += 1
                 self.batch = 0
                 record: dict[str, Any] = {"epoch": self.epoch, "step": self.step, **train_logs}
                 record["seconds"] = time.monotonic() - t0
+                record["cpu_seconds"] = cpu_seconds
                 record["rl"] = rl_this_epoch
-                do_val = self.dist.is_main and (self.epoch % max(1, self.cfg.val_every) == 0 or self.epoch == self.epochs)
+                final = self.epoch == self.epochs or self.budget_spent(cpu_seconds)
+                do_val = self.dist.is_main and (self.epoch % max(1, self.cfg.val_every) == 0 or final)
                 if do_val and self.val_sets:
                     record.update(self.validate())
                     metric, value = self._select_value(record)
