@@ -29,6 +29,8 @@ _EXPORTS: dict[str, str] = {
     "synthesize": "ramvo.synth",
     "read_sequence": "ramvo.data.kitti",
     "build_cache": "ramvo.data.cache",
+    "Camera": "ramvo.data.camera",
+    "read_calib": "ramvo.data.camera",
     # model and training
     "RamvoConfig": "ramvo.configs",
     "get_config": "ramvo.configs",

@@ -22,6 +22,13 @@ Keys (format version 1)::
     best            dict      {"metric": str, "value": float | None, "epoch": int}
     rng             dict      torch / numpy / python RNG states
     history         list      per-epoch metric dicts
+    preprocess      dict      PreprocessSettings.to_dict() (how frames become inputs)
+    camera          dict|None the training frames' camera at their original size,
+                              ramvo.data.camera.Camera.to_dict() (fx, fy, cx, cy, width, height)
+    fps             float     the training frames' rate (frames per second)
+
+Checkpoints written before ``camera`` and ``fps`` existed lack them; prediction then
+assumes KITTI 00's camera at 10 Hz (:class:`ramvo.predict.Odometry`).
 """
 
 from __future__ import annotations
@@ -137,8 +144,8 @@ def _python_state_to_list(st: tuple) -> list:
 
 
 #: What a deployable checkpoint keeps (no optimizer, memory or RNG state).
-INFERENCE_KEYS = ("config", "model", "image_stats", "target_stats", "preprocess", "epoch", "step", "best",
-                  "split", "history")
+INFERENCE_KEYS = ("config", "model", "image_stats", "target_stats", "preprocess", "camera", "fps", "epoch", "step",
+                  "best", "split", "history")
 
 
 def strip_checkpoint(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:

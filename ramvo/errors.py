@@ -35,6 +35,10 @@ class DataError(RamvoError):
     """A dataset folder, image or sequence that cannot be used."""
 
 
+class CalibrationError(DataError):
+    """A camera calibration that cannot be read or does not fit the frames."""
+
+
 class CacheError(DataError):
     """A preprocessing cache that cannot be built or read."""
 

@@ -37,6 +37,7 @@ import torch
 import torch.nn as nn
 
 from .configs import RamvoConfig
+from .data.camera import Camera
 from .data.preprocess import ImageStats, PreprocessSettings
 from .data.targets import TargetStats
 from .errors import ExportError, first_line
@@ -338,18 +339,20 @@ class OnnxOdometry(Odometry):
         settings: "PreprocessSettings | None" = None,
         device: str | torch.device = "cpu",
         threads: int | None = None,
+        **cameras: Any,
     ) -> None:
+        """``cameras``: :class:`~ramvo.predict.Odometry`'s ``model_camera``, ``model_fps`` and ``camera``."""
         _cpu_only(device)
         if not isinstance(model, OnnxModel):
             try:
                 model = OnnxModel.from_model(model.to("cpu"), threads)
             except ImportError as exc:
                 raise ExportError(str(exc)) from None
-        super().__init__(model, config, image_stats, target_stats, settings, "cpu")
+        super().__init__(model, config, image_stats, target_stats, settings, "cpu", **cameras)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu", rollouts: int | None = None,
-                        seed: int | None = None) -> "OnnxOdometry":
+                        seed: int | None = None, camera: Camera | None = None) -> "OnnxOdometry":
         """:meth:`ramvo.predict.Odometry.from_checkpoint` on onnxruntime (``device`` must be cpu)."""
         _cpu_only(device)  # before the (slow) load, and before asking for a GPU
-        return super().from_checkpoint(path, device, rollouts, seed)  # type: ignore[return-value]
+        return super().from_checkpoint(path, device, rollouts, seed, camera)  # type: ignore[return-value]

@@ -11,16 +11,26 @@ treated exactly like the training data::
     for frame in camera:                # streaming
         pose = vo.step(frame)           # current camera-to-world pose
 
-N frames give N poses; the first is the identity. The model predicts as it was
-trained (:meth:`ramvo.model.ramvo.RamVO.infer`): the poses of ``predict_rollouts``
-sampled rollouts averaged, with draws fixed by ``predict_seed``, so predictions
-are repeatable.
+The model knows the camera and frame rate of its training data (stored in the
+checkpoint; KITTI 00's camera at 10 Hz is assumed for a checkpoint that stores none).
+Frames of another camera need its calibration: with ``camera=`` each frame is resampled
+into the model's camera (:mod:`ramvo.data.camera`) before the preprocessing of training;
+without it, frames of another size are only resized, and a warning says so.
+``predict(frames, fps=...)`` keeps one frame in ``k`` of a stream whose rate is about ``k``
+times the model's, and warns about a rate far from it otherwise.
+
+N frames (N kept frames, with ``fps``) give N poses; the first is the identity. The
+model predicts as it was trained (:meth:`ramvo.model.ramvo.RamVO.infer`): the poses of
+``predict_rollouts`` sampled rollouts averaged, with draws fixed by ``predict_seed``, so
+predictions are repeatable.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -31,6 +41,14 @@ import torch
 
 from .checkpoint import load_checkpoint
 from .configs import RamvoConfig
+from .data.camera import (
+    KITTI_CAMERA,
+    KITTI_RATE_HZ,
+    Camera,
+    Resampling,
+    rate_step,
+    same_size,
+)
 from .data.preprocess import (
     ImageStats,
     PreprocessSettings,
@@ -40,7 +58,7 @@ from .data.preprocess import (
 )
 from .data.targets import TargetStats
 from .device import resolve_device
-from .errors import CheckpointError, PredictError
+from .errors import CalibrationError, CheckpointError, PredictError
 from .geometry import integrate, vector_to_pose
 from .model.factory import build_model
 from .model.inference import fused, has_uncertainty_head, infer_batch
@@ -80,16 +98,24 @@ class Prediction:
     sigma: ``[N-1, 6]`` predicted standard deviation of each component of
     ``relative`` (same units), from a model with an uncertainty head (ESP-VO,
     ``uncertainty=true``); None for the others.
+    indices: ``[N]`` the input frame of each pose (``0, k, 2k...`` when ``fps`` kept one frame in ``k``).
     """
 
     poses: np.ndarray
     relative: np.ndarray
     locations: np.ndarray | None
     sigma: np.ndarray | None = None
+    indices: np.ndarray | None = None
 
 
 class Odometry:
-    """A trained RAM-VO model ready to turn frames into poses."""
+    """A trained RAM-VO model ready to turn frames into poses.
+
+    ``model_camera`` and ``model_fps``: the camera and frame rate of the training data (None:
+    KITTI 00's camera at 10 Hz, assumed). ``camera``: the camera of the frames to predict
+    (None: they are only resized); setting the attribute takes effect at the next
+    :meth:`predict` or :meth:`reset`.
+    """
 
     def __init__(
         self,
@@ -99,6 +125,10 @@ class Odometry:
         target_stats: TargetStats,
         settings: PreprocessSettings | None = None,
         device: str | torch.device = "cpu",
+        *,
+        model_camera: Camera | None = None,
+        model_fps: float | None = None,
+        camera: Camera | None = None,
     ) -> None:
         device = resolve_device(device, PredictError)
         # an inference copy with the coarse glimpse encoders fused (same outputs, fewer calls)
@@ -108,14 +138,20 @@ class Odometry:
         self.target_stats = target_stats
         self.settings = settings or PreprocessSettings(width=config.width, height=config.height)
         self.device = torch.device(device)
+        #: whether the checkpoint stored no camera or rate, so that KITTI 00's at 10 Hz are assumed
+        self.camera_assumed = model_camera is None or model_fps is None
+        self.model_camera = model_camera or KITTI_CAMERA
+        self.model_fps = float(model_fps or KITTI_RATE_HZ)
+        self.camera = camera
         self.reset()
 
     # ------------------------------------------------------------------ load
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str], device: str = "cpu", rollouts: int | None = None,
-                        seed: int | None = None) -> "Odometry":
+                        seed: int | None = None, camera: Camera | None = None) -> "Odometry":
         """Load a checkpoint (a path or a bundled name); ``rollouts`` and ``seed`` replace its
-        ``predict_rollouts`` and ``predict_seed`` (how :meth:`predict` samples the policy)."""
+        ``predict_rollouts`` and ``predict_seed`` (how :meth:`predict` samples the policy);
+        ``camera``: the camera of the frames to predict (see :class:`Odometry`)."""
         resolve_device(device, PredictError)  # before the (slow) load
         path = resolve_checkpoint(path)
         state = load_checkpoint(path)
@@ -141,6 +177,7 @@ class Odometry:
         settings = None
         if "preprocess" in state:
             settings = PreprocessSettings.from_dict(state["preprocess"])
+        model_camera, model_fps = _recording(state, path)
         return cls(
             model,
             config,
@@ -148,12 +185,15 @@ class Odometry:
             TargetStats.from_dict(state["target_stats"]),
             settings,
             device,
+            model_camera=model_camera,
+            model_fps=model_fps,
+            camera=camera,
         )
 
     @classmethod
     def from_pretrained(cls, name: str = "kitti-subset", device: str = "cpu", rollouts: int | None = None,
-                        seed: int | None = None) -> "Odometry":
-        return cls.from_checkpoint(pretrained_path(name), device, rollouts, seed)
+                        seed: int | None = None, camera: Camera | None = None) -> "Odometry":
+        return cls.from_checkpoint(pretrained_path(name), device, rollouts, seed, camera)
 
     # ------------------------------------------------------------- internals
     def _prepare(self, frame: np.ndarray | str | os.PathLike[str], index: int) -> np.ndarray:
@@ -161,12 +201,41 @@ class Odometry:
         gray = to_gray(frame, where)
         if self._shape is None:
             self._shape = gray.shape
+            self._mapping = self._view((gray.shape[1], gray.shape[0]), where)
         elif gray.shape != self._shape:
             raise PredictError(
                 f"frame {where} is {gray.shape[1]}x{gray.shape[0]} but the first frame was "
                 f"{self._shape[1]}x{self._shape[0]}; all frames of a sequence must have one size"
             )
+        if self._mapping is not None:
+            gray = self._mapping.apply(gray)
         return normalize(preprocess(gray, self.settings), self.image_stats)
+
+    def model_camera_text(self) -> str:
+        """``"the model's camera (fx 718.9, ... at 1241x376)"``, saying when it is assumed."""
+        note = "; assumed, its checkpoint stores none" if self.camera_assumed else ""
+        return f"the model's camera ({self.model_camera.describe()}{note})"
+
+    def _view(self, size: tuple[int, int], where: str) -> Resampling | None:
+        """How frames of ``size = (width, height)`` reach the model's camera: resampled with
+        :attr:`camera`, or (None) only resized, with a warning when their size is not the model's."""
+        if self.camera is None:
+            if not same_size(size, self.model_camera):
+                warnings.warn(
+                    f"frames are {size[0]}x{size[1]} but {self.model_camera_text()} is not of that size: resizing "
+                    "them changes the field of view, so rotations and scale come out wrong unless the lens "
+                    "matches; give the frames' calibration (--calib FILE, or camera= in the library)",
+                    stacklevel=4,
+                )
+            return None
+        if self.camera.size != size:
+            raise PredictError(
+                f"frame {where} is {size[0]}x{size[1]} but the calibration is for {self.camera.width}x"
+                f"{self.camera.height} frames; give the calibration of frames of this size"
+            )
+        mapping = Resampling(self.camera, self.model_camera)
+        log.info("calibration %s: %s", self.camera.describe(), mapping.describe())
+        return mapping
 
     @property
     def has_uncertainty(self) -> bool:
@@ -188,7 +257,25 @@ class Odometry:
         self._prev: np.ndarray | None = None
         self._pose = np.eye(4)
         self._shape: tuple[int, ...] | None = None
+        self._mapping: Resampling | None = None
         self._count = 0
+
+    def frame_step(self, fps: float | None) -> int:
+        """Keep one frame in this many of a ``fps`` stream (1 for None); warns about a rate far from
+        the model's (see :func:`ramvo.data.camera.rate_step`)."""
+        if fps is None:
+            return 1
+        try:
+            k, warning = rate_step(fps, self.model_fps)
+        except CalibrationError as exc:
+            raise PredictError(str(exc)) from None
+        if warning is not None:
+            warnings.warn(warning + (" (assumed: the checkpoint stores no rate)" if self.camera_assumed else ""),
+                          stacklevel=3)
+        if k > 1:
+            log.info("frames at %g Hz, the model's rate is %g Hz: 1 frame in %d kept (%.3g Hz)",
+                     fps, self.model_fps, k, fps / k)
+        return k
 
     # -------------------------------------------------------------- public
     def predict(
@@ -197,8 +284,16 @@ class Odometry:
         batch_size: int = 8,
         progress: bool = False,
         total: int | None = None,
+        fps: float | None = None,
     ) -> Prediction:
-        """Poses for a whole sequence of frames (paths or arrays); see :class:`Prediction`."""
+        """Poses for a whole sequence of frames (paths or arrays); see :class:`Prediction`.
+
+        ``fps``: the frames' rate; one frame in :meth:`frame_step` is kept, and the poses are those
+        of the kept frames (``Prediction.indices``).
+        """
+        k = self.frame_step(fps)
+        frames = itertools.islice(frames, 0, None, k)
+        total = None if total is None else -(-total // k)
         self.reset()
         vectors: list[np.ndarray] = []
         locations: list[np.ndarray] = []
@@ -227,7 +322,7 @@ class Odometry:
         locs = np.concatenate(locations) if locations else None
         sigma = np.concatenate(sigmas) if sigmas else None
         self.reset()
-        return Prediction(poses, rel, locs, sigma)
+        return Prediction(poses, rel, locs, sigma, np.arange(n, dtype=np.int64) * k)
 
     @staticmethod
     def _collect(out: tuple[np.ndarray, np.ndarray | None, np.ndarray | None], vectors: list[np.ndarray],
@@ -248,6 +343,18 @@ class Odometry:
             self._pose = self._pose @ vector_to_pose(vec[0])
         self._prev = cur
         return self._pose.copy()
+
+
+def _recording(state: dict[str, object], path: Path) -> tuple[Camera | None, float | None]:
+    """The training camera and frame rate a checkpoint stores (None for each it lacks)."""
+    camera, fps = state.get("camera"), state.get("fps")
+    try:
+        cam = Camera.from_dict(camera, f"checkpoint {path}: camera") if camera is not None else None  # type: ignore[arg-type]
+    except CalibrationError as exc:
+        raise CheckpointError(str(exc)) from None
+    if fps is not None and not (isinstance(fps, (int, float)) and 0 < float(fps) < float("inf")):
+        raise CheckpointError(f"checkpoint {path}: fps must be a positive number, got {fps!r}")
+    return cam, None if fps is None else float(fps)
 
 
 def iter_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
@@ -281,3 +388,13 @@ def video_frame_count(path: str | os.PathLike[str]) -> int | None:
     n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
     cap.release()
     return n or None
+
+
+def video_rate(path: str | os.PathLike[str]) -> float | None:
+    """The frame rate a video file announces (Hz), or None when it announces none."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap.isOpened() else 0.0
+    cap.release()
+    return fps if 0.0 < fps < 1000.0 else None

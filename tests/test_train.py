@@ -14,6 +14,7 @@ from conftest import tiny_overrides
 
 from ramvo.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from ramvo.configs import RamvoConfig, get_config
+from ramvo.data.camera import KITTI_CAMERA
 from ramvo.errors import CheckpointError, TrainError
 from ramvo.train.trainer import TrainOptions, train
 
@@ -81,9 +82,10 @@ def test_checkpoint_is_complete(tiny_data, cache_dir, tmp_path):
     res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
     state = load_checkpoint(res.last_checkpoint)
     for key in ("model", "opt_sup", "opt_rl", "ppo_memory", "config", "image_stats", "target_stats", "epoch",
-                "batch", "step", "rng", "preprocess", "format_version"):
+                "batch", "step", "rng", "preprocess", "camera", "fps", "format_version"):
         assert key in state, key
     assert state["format_version"] == FORMAT_VERSION
+    assert state["camera"] == KITTI_CAMERA.to_dict() and state["fps"] == pytest.approx(10.0)  # synth's
     assert (tmp_path / "run" / "history.jsonl").read_text().count("\n") == 1
     assert res.best_checkpoint.exists()
     assert not list((tmp_path / "run" / "checkpoints").glob("*.tmp"))

@@ -1,4 +1,13 @@
-"""``ramvo predict``: a trajectory from an image folder or a video."""
+"""``ramvo predict``: a trajectory from an image folder or a video.
+
+    ramvo predict --checkpoint kitti-subset --images frames/ --out traj.txt
+    ramvo predict --checkpoint kitti-subset --video drive.mp4 --calib calib.txt --out traj.txt
+
+With ``--calib`` each frame is resampled into the camera the model was trained with
+before preprocessing (``ramvo.data.camera``); ``--fps`` (or a video's own rate) keeps one
+frame in k of a stream about k times faster than the training data, and the trajectory
+then has one pose per kept frame.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +22,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                       "or a KITTI sequence folder (its image_0)")
     src.add_argument("--video", help="a video file readable by OpenCV")
     p.add_argument("--out", required=True, help="output trajectory file")
+    p.add_argument("--calib", default=None, metavar="FILE",
+                   help="the frames' camera: a KITTI calib.txt (its P0 line) or one line 'fx fy cx cy' in pixels "
+                        "of the frames as given; each frame is then resampled into the model's camera (the "
+                        "intrinsics and frame size it was trained with; what is cropped or padded is said). "
+                        "Without it frames are only resized, and a warning says so when their size is not "
+                        "the model's")
+    p.add_argument("--fps", type=float, default=None, metavar="F",
+                   help="the frames' rate in Hz (default: a video's own rate; none for images): about k times "
+                        "the model's training rate keeps 1 frame in k (the trajectory then has one pose per "
+                        "kept frame, pose i = frame k*i); a rate far from it otherwise gets a warning")
     p.add_argument("--format", choices=["kitti", "tum"], default="kitti")
     p.add_argument("--glimpses-out", default=None, metavar="FILE",
                    help="also write the glimpse locations (CSV: pair, glimpse, x, y, px, py)")
@@ -46,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         raise PredictError(f"--rollouts must be between 0 and 1024 (got {args.rollouts})")
     if args.seed is not None and args.seed < 0:
         raise PredictError(f"--seed must be at least 0 (got {args.seed})")
+    if args.fps is not None and not 0 < args.fps < float("inf"):
+        raise PredictError(f"--fps must be a positive number of frames per second (got {args.fps})")
 
     # the input is checked before the (slow) model load
     frames = None
@@ -61,18 +82,28 @@ def run(args: argparse.Namespace) -> int:
     checkpoint = Path(args.checkpoint)
     check_distinct({"trajectory": out, "glimpse file": gl, "uncertainty file": sig},
                    {"checkpoint": checkpoint if checkpoint.is_file() else None,
-                    "input frame": frames, "video": args.video})
+                    "input frame": frames, "video": args.video, "calibration file": args.calib})
 
-    from ramvo.predict import Odometry, iter_video, video_frame_count
+    camera = None
+    if args.calib is not None:
+        from ramvo.data.camera import read_calib
+
+        camera = read_calib(args.calib, _first_size(frames, args.video))
+
+    from ramvo.predict import Odometry, iter_video, video_frame_count, video_rate
+
+    fps = args.fps
+    if fps is None and args.video:
+        fps = video_rate(args.video)  # None when the video does not say
 
     if args.engine == "onnx":
         from ramvo.export import OnnxOdometry
 
         vo = OnnxOdometry.from_checkpoint(args.checkpoint, device=args.device, rollouts=args.rollouts,
-                                          seed=args.seed)
+                                          seed=args.seed, camera=camera)
     else:
         vo = Odometry.from_checkpoint(args.checkpoint, device=args.device, rollouts=args.rollouts,
-                                      seed=args.seed)
+                                      seed=args.seed, camera=camera)
     if sig is not None and not vo.has_uncertainty:
         raise PredictError(f"--sigma-out: the model of {args.checkpoint} predicts no uncertainty "
                            "(train a config with uncertainty=true, e.g. espvo-small)")
@@ -84,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         total = video_frame_count(args.video)
         source = _counted(iter_video(args.video), decoded)
     try:
-        pred = vo.predict(source, batch_size=args.batch_size, progress=not args.no_progress, total=total)
+        pred = vo.predict(source, batch_size=args.batch_size, progress=not args.no_progress, total=total, fps=fps)
     except PredictError as exc:
         if args.video:  # name the video: its frames have no file names of their own
             raise PredictError(f"video {args.video}: {exc}") from None
@@ -95,18 +126,34 @@ def run(args: argparse.Namespace) -> int:
 
     from ramvo.trajectory import save_trajectory
 
-    timestamps = None
-    if args.format == "tum":
-        import numpy as np
-
-        timestamps = np.arange(len(pred.poses)) * 0.1
+    assert pred.indices is not None
+    timestamps = pred.indices / (fps or vo.model_fps) if args.format == "tum" else None
     save_trajectory(out, pred.poses, args.format, timestamps=timestamps)
     if gl is not None and pred.locations is not None:
         write_glimpses(gl, pred.locations, vo.config.height, vo.config.width)
     if sig is not None and pred.sigma is not None:
         write_sigma(sig, pred.sigma)
-    print(f"{len(pred.poses)} poses written to {out}")
+    k = int(pred.indices[1] - pred.indices[0])
+    kept = f" (1 frame in {k} kept: pose i is frame {k}i)" if k > 1 else ""
+    print(f"{len(pred.poses)} poses written to {out}{kept}")
     return 0
+
+
+def _first_size(frames, video) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """``(width, height)`` of the first frame of the image folder ``frames`` or of ``video``."""
+    if frames is not None:
+        from ramvo.data.preprocess import load_gray
+
+        first = load_gray(frames[0])
+    else:
+        from ramvo.predict import iter_video
+
+        decoded = iter_video(video)
+        try:
+            first = next(decoded)
+        finally:
+            decoded.close()
+    return first.shape[1], first.shape[0]
 
 
 def _counted(frames, count):  # type: ignore[no-untyped-def]

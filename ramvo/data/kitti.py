@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import DataError, TrajectoryError
 from ..trajectory import read_kitti
+from .camera import parse_projection
 
 logger = logging.getLogger(__name__)
 
@@ -122,18 +123,10 @@ def read_calib(path: Path) -> np.ndarray:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
         raise DataError(f"cannot read calibration file {path}: {exc.strerror or exc}") from None
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        key, sep, rest = line.strip().lstrip("\ufeff").partition(":")
-        if not sep or key.strip() != "P0":
-            continue
-        try:
-            values = np.array([float(v) for v in rest.split()], dtype=np.float64)
-        except ValueError:
-            raise DataError(f"{path}, line {lineno}: P0 holds a word that is not a number") from None
-        if values.size != 12 or not np.all(np.isfinite(values)):
-            raise DataError(f"{path}, line {lineno}: P0 needs 12 finite numbers, found {values.size}")
-        return values.reshape(3, 4)
-    raise DataError(f"{path} has no 'P0:' line; add the left camera's 3x4 projection matrix")
+    P0 = parse_projection(text, path)
+    if P0 is None:
+        raise DataError(f"{path} has no 'P0:' line; add the left camera's 3x4 projection matrix")
+    return P0
 
 
 def read_times(path: Path) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 :func:`synthesize` writes, for each sequence ``XX``::
 
-    OUT/sequences/XX/image_0/000000.png ...   grayscale 8-bit 1241x376
+    OUT/sequences/XX/image_0/000000.png ...   grayscale 8-bit 1241x376 (the camera's size)
     OUT/sequences/XX/calib.txt                KITTI P0..P3, Tr lines (fx = fy = 718.856)
     OUT/sequences/XX/times.txt                0.1 s steps, "%e"
     OUT/poses/XX.txt                          camera-to-world of frame k in frame 0
@@ -12,7 +12,8 @@ poles, trees, distant towers, sky) follows the trajectory and is built in
 chunks seeded by ``(seed, sequence, chunk)``: see :mod:`ramvo.synth.world`.
 Frames are rendered by :mod:`ramvo.synth.render`. The same arguments give
 byte-identical files; every file is written atomically, so an interrupted run
-can simply be run again.
+can simply be run again. ``camera`` renders through other intrinsics (and size), written
+to ``calib.txt`` in the same form.
 """
 
 from __future__ import annotations
@@ -240,7 +241,8 @@ def _clean_stale(image_dir: Path, frames: int) -> None:
             p.unlink(missing_ok=True)
 
 
-def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, progress: bool) -> Path:
+def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, progress: bool,
+                    camera: Camera) -> Path:
     seq_dir = root / "sequences" / plan.name
     image_dir = seq_dir / "image_0"
     try:
@@ -251,12 +253,12 @@ def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, pro
     _clean_stale(image_dir, len(plan.poses))
     n = len(plan.poses)
     with atomic_open(seq_dir / "calib.txt", "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(calib_text())
+        fh.write(calib_text(camera))
     with atomic_open(seq_dir / "times.txt", "w", encoding="utf-8", newline="\n") as fh:
         fh.write("".join(f"{k * FRAME_DT:e}\n" for k in range(n)))
     write_kitti(root / "poses" / f"{plan.name}.txt", plan.poses)
 
-    renderer = sequence_renderer(plan, seed)
+    renderer = sequence_renderer(plan, seed, camera)
     jobs = [
         (k, plan.poses[k], float(plan.exposure[k]), tuple(int(o) for o in plan.noise_offsets[k]), str(image_dir / f"{k:06d}.png"))
         for k in range(n)
@@ -295,6 +297,7 @@ def synthesize(
     poses_file: str | os.PathLike[str] | None = None,
     workers: int = 1,
     progress: bool = False,
+    camera: Camera = KITTI_CAMERA,
 ) -> list[Path]:
     """Write a synthetic dataset in the KITTI odometry layout; returns the sequence folders.
 
@@ -302,7 +305,8 @@ def synthesize(
     and street from ``(seed, name)``. ``poses_file``: a KITTI pose file to follow
     instead (its first ``frames`` poses, re-expressed so the first is the
     identity), the same for every sequence. ``workers`` processes render frames
-    in parallel; the files do not depend on it.
+    in parallel; the files do not depend on it. ``camera``: the intrinsics and frame size
+    to render with (KITTI 00's camera 0 by default), written to each ``calib.txt``.
     """
     names = _check_sequences(sequences)
     frames = _check_int(frames, "frames", 2)
@@ -324,5 +328,5 @@ def synthesize(
     for name in names:
         plan = plan_sequence(name, frames, seed, file_poses)
         logger.info("sequence %s: %d frames, %d primitives -> %s", name, frames, plan.world.size, root / "sequences" / name)
-        written.append(_write_sequence(root, plan, seed, workers, progress))
+        written.append(_write_sequence(root, plan, seed, workers, progress, camera))
     return written

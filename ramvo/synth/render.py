@@ -20,37 +20,17 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from ..data.camera import KITTI_CAMERA, Camera
 from .textures import TILE_WIDTH, Tile
 from .world import World
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Camera", "KITTI_CAMERA", "Renderer", "render"]
-
-
-@dataclass(frozen=True)
-class Camera:
-    """Pinhole intrinsics and image size (KITTI odometry camera 0 by default)."""
-
-    width: int = 1241
-    height: int = 376
-    fx: float = 718.856
-    fy: float = 718.856
-    cx: float = 607.1928
-    cy: float = 185.2157
-
-    @property
-    def K(self) -> np.ndarray:
-        """``[3, 3]`` intrinsic matrix."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-
-KITTI_CAMERA = Camera()
+__all__ = ["Camera", "KITTI_CAMERA", "Renderer", "render"]  # the camera lives in ramvo.data.camera
 
 _PAD = 2
 _LEVELS = 7

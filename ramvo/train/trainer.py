@@ -44,6 +44,7 @@ from torch import Tensor
 from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from ..configs import RamvoConfig
 from ..data.cache import build_cache
+from ..data.camera import training_camera
 from ..data.dataset import PairDataset, stats_from_sequences
 from ..data.preprocess import PreprocessSettings
 from ..data.splits import get_split
@@ -174,6 +175,7 @@ class Trainer:
             if s.poses is None:
                 raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
         self.image_stats, self.target_stats = stats_from_sequences(self.train_seqs)
+        self.camera, self.fps = training_camera(self.train_seqs)
         self.train_set = PairDataset(
             self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
             reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
@@ -265,6 +267,8 @@ class Trainer:
             "epoch_count": self._epoch_count,
             "split": self.opt.split,
             "preprocess": self.settings.to_dict(),
+            "camera": self.camera.to_dict() if self.camera is not None else None,
+            "fps": self.fps,
         }
 
     def save(self, name: str = "last.pt", rng: dict[str, Any] | None = None) -> Path:
