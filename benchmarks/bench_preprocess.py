@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_preprocess.py [--data ROOT] [--sequences 00 02] [--frames 600] [--repeats 3]
+    python benchmarks/bench_preprocess.py [--data ROOT (default: $RAMVO_KITTI)] [--sequences 00 02] [--frames 600] [--repeats 3]
 
 Prints frames/s with 1 and 2 worker processes (pool start-up excluded, chunks
 of :data:`ramvo.data.cache.CHUNK_SIZE` frames, as in the cache builder) and a
@@ -13,7 +13,7 @@ Nothing is written to disk.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -29,12 +29,10 @@ from ramvo.data.preprocess import (
     load_gray,
     preprocess,
 )
+from ramvo.parallel import fresh_context, init_worker
 
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti"
-
-
-def _init() -> None:
-    cv2.setNumThreads(1)
+KITTI_ENV = "RAMVO_KITTI"
+"""The KITTI odometry root read when --data is not given."""
 
 
 def _chunk(paths: list[str]) -> int:
@@ -48,9 +46,8 @@ def _chunk(paths: list[str]) -> int:
 def throughput(paths: list[Path], workers: int, repeats: int) -> float:
     """Best frames/s over ``repeats`` passes with ``workers`` processes."""
     chunks = [[str(p) for p in paths[i : i + CHUNK_SIZE]] for i in range(0, len(paths), CHUNK_SIZE)]
-    ctx = multiprocessing.get_context("forkserver")
     best = 0.0
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=fresh_context(), initializer=init_worker) as pool:
         list(pool.map(_chunk, chunks[:workers]))  # start the workers and warm them up
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -84,11 +81,14 @@ def breakdown(paths: list[Path]) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--data", type=Path, default=os.environ.get(KITTI_ENV),
+                        help=f"KITTI odometry root (default: ${KITTI_ENV})")
     parser.add_argument("--sequences", nargs="+", default=["00", "05"])
     parser.add_argument("--frames", type=int, default=600, help="frames per pass (at most)")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
+    if args.data is None:
+        parser.error(f"no KITTI folder: give --data ROOT or set {KITTI_ENV}")
 
     paths: list[Path] = []
     for name in args.sequences:

@@ -12,13 +12,14 @@ Prints:
   one-time setup (trajectory, world, textures) is excluded;
 * a single-process CPU breakdown (ms/frame): render, PNG;
 * contrast and texture statistics of synthetic frames next to KITTI
-  sequence 00 (``/work/shared/data/kitti`` by default, every 10th frame),
+  sequence 00 (``--kitti`` or ``$RAMVO_KITTI/sequences/00/image_0``, every 10th frame),
   with the ratio synthetic / KITTI (see :func:`ramvo.synth.image_statistics`).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -38,7 +39,8 @@ from ramvo.synth.dataset import (
     sequence_renderer,
 )
 
-DEFAULT_KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti" / "sequences" / "00" / "image_0"
+KITTI_ENV = "RAMVO_KITTI"
+"""A KITTI odometry root whose sequence 00 the statistics compare with, when --kitti is not given."""
 KEYS = ("mean", "std", "gradient", "corners", "features")
 
 
@@ -111,12 +113,18 @@ def kitti_stats(folder: Path, step: int = 10) -> np.ndarray | None:
     return np.array(rows).mean(axis=0)
 
 
+def _env_kitti() -> Path | None:
+    root = os.environ.get(KITTI_ENV)
+    return Path(root) / "sequences" / "00" / "image_0" if root else None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="seeds for the statistics")
-    ap.add_argument("--kitti", type=Path, default=DEFAULT_KITTI, help="KITTI image_0 folder to compare with")
+    ap.add_argument("--kitti", type=Path, default=_env_kitti(),
+                    help=f"KITTI image_0 folder to compare with (default: ${KITTI_ENV}/sequences/00/image_0)")
     ap.add_argument("--no-kitti", action="store_true", help="skip the statistics")
     args = ap.parse_args()
 
@@ -134,7 +142,10 @@ def main() -> None:
     if args.no_kitti:
         return
     syn = synthetic_stats(args.seeds)
-    kit = kitti_stats(args.kitti)
+    kit = kitti_stats(args.kitti) if args.kitti is not None else None
+    if kit is None:
+        print(f"no KITTI frames to compare with: give --kitti or set {KITTI_ENV}" if args.kitti is None
+              else f"no KITTI frames in {args.kitti}")
     print(f"{'statistic':<10} {'synthetic':>10} {'KITTI 00':>10} {'ratio':>7}")
     for i, key in enumerate(KEYS):
         if kit is None:

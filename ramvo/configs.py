@@ -32,7 +32,7 @@ POLICIES = ("learned", "random", "center", "spread")
 FIRST_LOCATIONS = ("random", "center", "policy")
 RL_ALGORITHMS = ("none", "reinforce", "ppo")
 INITS = ("he", "default")
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("fp32", "bf16", "auto")
 UPPER_LIMITS = {"hidden": 65536, "glimpses": 1024, "patch": 1024, "height": 16384, "width": 16384,
                 "batch_size": 1 << 20, "rollouts": 1024, "predict_rollouts": 1024}
 """The largest value of each size field (beyond them tensors would not fit any machine)."""
@@ -142,9 +142,11 @@ class RamvoConfig:
     num_workers: int = 2
     """Data-loader worker processes."""
     precision: str = "fp32"
-    """Training arithmetic: "fp32", or "bf16" (the forward under bfloat16 autocast: convolutions and
-    matmuls in bfloat16, about 1.7x faster on CPUs with AMX; losses, gradients, optimizer and weights
-    stay float32). Prediction always runs in float32."""
+    """Training arithmetic: "fp32"; "bf16" (the forward under bfloat16 autocast: convolutions and
+    matmuls in bfloat16, about 1.7x faster on CPUs with AMX, 1.6x slower on CPUs without native
+    bfloat16; losses, gradients, optimizer and weights stay float32); or "auto": bf16 on a CPU with
+    AMX or AVX512-BF16, fp32 on other CPUs and on CUDA (:func:`ramvo.device.training_precision`).
+    Prediction always runs in float32."""
 
     def __post_init__(self) -> None:
         hints = _field_types()

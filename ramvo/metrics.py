@@ -30,6 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import MetricsError
 from .geometry import relative
+from .report import finite
 
 logger = logging.getLogger(__name__)
 
@@ -78,13 +79,6 @@ def _same_length(gt: np.ndarray, pred: np.ndarray) -> None:
             f"ground truth has {gt.shape[0]} poses but prediction has {pred.shape[0]}; "
             "use --truncate (truncate=True) to compare pose k with pose k over the shorter length"
         )
-
-
-def _opt(x: float | None) -> float | None:
-    """A finite float, or None."""
-    if x is None or not math.isfinite(x):
-        return None
-    return float(x)
 
 
 # ---------------------------------------------------------------- KITTI devkit
@@ -379,8 +373,8 @@ class EvaluationResult:
         d: dict[str, Any] = {
             "gt": self.gt_name,
             "pred": self.pred_name,
-            "t_rel": _opt(self.kitti.t_rel),
-            "r_rel": _opt(self.kitti.r_rel),
+            "t_rel": finite(self.kitti.t_rel),
+            "r_rel": finite(self.kitti.r_rel),
             "ate": self.ate.rmse,
             "rpe_trans": self.rpe.trans_rmse,
             "rpe_rot": self.rpe.rot_rmse,

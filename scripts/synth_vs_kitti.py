@@ -1,11 +1,12 @@
 """Side by side: a synthetic frame and a real KITTI frame, both after ramvo's preprocessing.
 
-    .venv/bin/python scripts/synth_vs_kitti.py [--kitti ../shared/data/kitti] [--out docs/synth_vs_kitti.png]
+    .venv/bin/python scripts/synth_vs_kitti.py [--kitti ROOT (default: $RAMVO_KITTI)] [--out docs/synth_vs_kitti.png]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 from pathlib import Path
 
@@ -20,11 +21,13 @@ from ramvo.synth import synthesize
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--kitti", default=str(Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti"))
+    p.add_argument("--kitti", default=os.environ.get("RAMVO_KITTI"), help="KITTI odometry root (default: $RAMVO_KITTI)")
     p.add_argument("--sequence", default="00")
     p.add_argument("--frame", type=int, default=0)
     p.add_argument("--out", default="docs/synth_vs_kitti.png")
     a = p.parse_args()
+    if a.kitti is None:
+        p.error("no KITTI folder: give --kitti ROOT or set RAMVO_KITTI")
     with tempfile.TemporaryDirectory() as tmp:
         synthesize(tmp, ["00"], 40, seed=0)
         synth = preprocess(load_gray(read_sequence(tmp, "00").frames[30]))

@@ -15,6 +15,8 @@ import torch
 
 from ramvo import bench
 from ramvo.bench import (
+    KITTI_ENV,
+    NO_KITTI,
     BenchOptions,
     TrainStep,
     counts,
@@ -24,6 +26,7 @@ from ramvo.bench import (
 )
 from ramvo.cli import main
 from ramvo.configs import PRESETS, get_config
+from ramvo.device import cpu_info
 from ramvo.errors import BenchError, ConfigError
 from ramvo.model.ramvo import RamVO
 
@@ -79,12 +82,12 @@ def test_no_timing_works_for_every_preset_and_the_baselines(capsys: pytest.Captu
     for r in rows:
         assert r["params"] >= 0 and 0 < r["data_fraction"] <= 1
     classical = next(r for r in rows if r["config"] == "classical")
-    assert classical["params"] == 0 and classical["engine"] == "opencv"
-    if "deepvo" in PRESETS:
-        deepvo = next(r for r in rows if r["config"] == "deepvo")
-        ramvo = next(r for r in rows if r["config"] == "ppo-256")
-        assert deepvo["data_fraction"] == 1.0
-        assert deepvo["gflop_per_pair"] > 20 * ramvo["gflop_per_pair"]
+    assert classical["params"] == 0 and classical["engine"] == "opencv" and classical["whole_image"]
+    deepvo = next(r for r in rows if r["config"] == "deepvo")
+    ramvo = next(r for r in rows if r["config"] == "ppo-256")
+    assert deepvo["data_fraction"] == 1.0 and deepvo["whole_image"] and not ramvo["whole_image"]
+    assert deepvo["gflop_per_pair"] > 20 * ramvo["gflop_per_pair"]
+    assert "cpu" not in ramvo  # counts only: no measurement, no machine
     # the readable table of counts has no empty timing columns
     assert main(["bench", "--config", "ppo-256", "--config", "classical", "--no-timing"]) == 0
     table = capsys.readouterr().out
@@ -102,15 +105,11 @@ def test_unknown_config_and_engine_are_clear_errors(capsys: pytest.CaptureFixtur
         resolve_config("ppo-256", ["hidden=many"])
 
 
-def test_missing_deepvo_preset_is_a_clear_error(monkeypatch: pytest.MonkeyPatch):
-    import ramvo.configs
-
-    presets = {k: v for k, v in ramvo.configs.PRESETS.items() if k != "deepvo"}
-    monkeypatch.setattr(ramvo.configs, "PRESETS", presets)
-    with pytest.raises(BenchError, match="no 'deepvo' preset"):
-        resolve_config("deepvo")
-    with pytest.raises(BenchError, match="no 'deepvo' preset"):  # before anything is measured
-        bench.run_bench(["ppo-256", "deepvo"], BenchOptions(timing=False))
+def test_every_name_is_resolved_before_anything_is_measured():
+    with pytest.raises(ConfigError, match="valid names"):
+        bench.run_bench(["ppo-256", "deepvo-large"], BenchOptions(isolate=False))
+    with pytest.raises(BenchError, match="'classical' takes no overrides"):
+        resolve_config("classical", ["hidden=16"])
 
 
 def test_counts_of_classical_and_a_network():
@@ -153,10 +152,11 @@ def test_bench_row_measures_everything(engine: str):
     assert row["latency_ms_min"] <= row["latency_ms"] <= row["latency_ms_max"]
     assert row["latency_runs"] >= 3 and row["throughput_batch"] == 2
     assert row["floor_ms"] == pytest.approx(row["gflop_per_pair"] / row["matmul_gflops"] * 1000)
+    assert not row["whole_image"] and row["throughput_batch"] == QUICK["throughput_batch"]
     assert row["fraction_of_floor"] == pytest.approx(row["floor_ms"] / row["latency_ms"])
     assert row["memory_floor_ms"] == pytest.approx(row["weight_mb_per_pair"] / row["matvec_gb_s"])
     if engine == "torch":
-        assert row["train_samples_s"] > 0 and row["train_batch"] == 2
+        assert row["train_samples_s"] > 0 and row["train_batch"] == 2 and row["train_precision"] == "fp32"
     else:
         assert "train_samples_s" not in row  # training runs in PyTorch only
         assert row["max_abs_diff"] < 1e-5
@@ -205,16 +205,30 @@ def test_stream_row_decodes_real_or_generated_frames(tmp_path: Path):
     assert row["stream_frames_s"] > 0 and row["stream_source"] == "generated png"
 
 
+def test_frames_come_from_data_or_ramvo_kitti_and_say_when_neither_is_given(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture):
+    monkeypatch.delenv(KITTI_ENV, raising=False)
+    assert BenchOptions().root() is None
+    files, source = bench.frame_files(2, None, tmp_path)
+    assert len(files) == 2 and source == f"generated png ({NO_KITTI})" and "RAMVO_KITTI" in NO_KITTI
+    monkeypatch.setenv(KITTI_ENV, str(tmp_path / "env"))
+    assert BenchOptions().root() == tmp_path / "env"
+    assert BenchOptions(kitti_root=str(tmp_path)).root() == tmp_path  # --data first
+    # a folder named by the environment must hold frames, as one named by --data must
+    assert main(["bench", "--config", "ppo-256", "--no-timing"]) == 1
+    err = capsys.readouterr().err
+    assert f"{KITTI_ENV}={tmp_path / 'env'}: no frames in" in err and "\n" not in err.strip()
+
+
 def test_preprocess_rows(tmp_path: Path):
     rows = bench.bench_preprocess(BenchOptions(kitti_root=str(tmp_path)), frames=4, repeats=1)
     assert [r["workers"] for r in rows] == [1, 2]
     assert all(r["frames_s"] > 0 and r["frames"] == 4 for r in rows)
 
 
-def test_synth_row_or_a_clear_absence():
+def test_synth_row():
     row = bench.bench_synth(frames=2)
-    assert row["config"] == "synth"
-    assert row.get("frames_s", 0) > 0 or "not available" in row["error"]
+    assert row["config"] == "synth" and row["frames"] == 2 and row["frames_s"] > 0
 
 
 def test_isolated_run_through_the_cli(capsys: pytest.CaptureFixture):
@@ -224,6 +238,7 @@ def test_isolated_run_through_the_cli(capsys: pytest.CaptureFixture):
     (row,) = rows
     assert "error" not in row, row.get("error")
     assert row["latency_ms"] > 0 and row["train_samples_s"] > 0 and row["peak_rss_mb"] > 50
+    assert row["cpu"] == cpu_info().model and row["cpu_extensions"] == list(cpu_info().extensions)
 
 
 # ---- table -----------------------------------------------------------------------
@@ -237,10 +252,11 @@ def test_table_shows_rows_errors_ratios_and_data():
          "max_abs_diff": 2e-7},
         {"config": "ppo-256", "engine": "torch", "params": 2_965_254, "latency_ms": 20.0,
          "train_samples_s": 40.0, "train_batch": 32},
-        {"config": "deepvo", "model": "deepvo", "engine": "torch", "params": 493_569_782,
-         "latency_ms": 800.0},
-        {"config": "deepvo", "engine": "onnx", "params": 493_569_782, "error": "out of memory"},
-        {"config": "classical", "engine": "opencv", "params": 0, "latency_ms": 40.0,
+        {"config": "deepvo", "model": "deepvo", "whole_image": True, "engine": "torch",
+         "params": 493_569_782, "latency_ms": 800.0},
+        {"config": "deepvo", "whole_image": True, "engine": "onnx", "params": 493_569_782,
+         "error": "out of memory"},
+        {"config": "classical", "whole_image": True, "engine": "opencv", "params": 0, "latency_ms": 40.0,
          "frames": "KITTI 00 1241x376"},
         {"config": "preprocess", "engine": "opencv", "workers": 2, "frames_s": 150.0,
          "frames": 240, "source": "KITTI 00 webp"},
@@ -253,3 +269,6 @@ def test_table_shows_rows_errors_ratios_and_data():
     assert "deepvo (onnx): out of memory" in text
     assert "max |onnx - torch| = 2.0e-07" in text
     assert "150.0" in text and "synth: not available" in text
+    assert "ppo-256 (onnx) / " not in text  # RAM-VO is what the baselines are compared with
+    header, rule = text.splitlines()[:2]
+    assert header.split()[:3] == ["config", "engine", "params"] and set(rule) == {"-", " "}

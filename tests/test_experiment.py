@@ -98,22 +98,23 @@ def test_uncertainty_preset_reports_the_calibration_of_espvo_only(experiments):
 
 
 def test_each_seed_and_epoch_count_is_its_own_run(tiny_data, tmp_path):
-    from ramvo.experiment import _plan_runs
+    from ramvo.experiment.run import plan_runs
 
     preset = EXPERIMENTS["reinforce-vs-ppo"]
     opts = _opts(tiny_data, tmp_path, tmp_path, preset.name, seeds=3, epochs=7)
-    runs = _plan_runs(preset, opts, tmp_path / "runs")
+    runs = plan_runs(preset, opts, tmp_path / "runs")
     assert [(r.key, r.seed) for r in runs] == [(c, s) for c in preset.configs for s in range(3)]
     assert all(r.config.epochs == 7 and r.config.seed == r.seed and r.config.hidden == 32 for r in runs)
     assert len({r.folder for r in runs}) == 6
     assert all(r.folder.name == f"{r.key}-{r.config.config_hash()}" for r in runs)
-    longer = _plan_runs(preset, _opts(tiny_data, tmp_path, tmp_path, preset.name, seeds=3, epochs=8),
+    longer = plan_runs(preset, _opts(tiny_data, tmp_path, tmp_path, preset.name, seeds=3, epochs=8),
                         tmp_path / "runs")
     assert not {r.folder for r in runs} & {r.folder for r in longer}
 
 
 def test_mean_and_std_over_seeds_in_the_table():
-    from ramvo.experiment import _rows, _summary, format_markdown
+    from ramvo.experiment import format_markdown
+    from ramvo.experiment.report import result_rows, summarise
 
     preset = EXPERIMENTS["reinforce-vs-ppo"]
     cfg = get_config("ppo-1024", OVERRIDES)
@@ -129,8 +130,8 @@ def test_mean_and_std_over_seeds_in_the_table():
                      for key in preset.configs for seed in (0, 1)]
     runs = [{"config": k, "seed": s, "run": f"runs/{k}-{s}", "config_hash": "abc", "status": "trained"}
             for k in preset.configs for s in (0, 1)]
-    rows = _rows(preset, per_sequence, {k: cfg for k in preset.configs}, runs)
-    summary = _summary(preset, rows)
+    rows = result_rows(preset, per_sequence, {k: cfg for k in preset.configs}, runs)
+    summary = summarise(preset, rows)
     ppo = summary[1]
     assert ppo["test_ate"] == pytest.approx(1.5) and ppo["test_ate_std"] == pytest.approx(2 ** -0.5)
     assert ppo["train_t_rel"] is None and ppo["train_t_rel_std"] is None

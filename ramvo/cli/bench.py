@@ -35,22 +35,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frames/s of decoding + preprocessing with 1 and 2 worker processes")
     parser.add_argument("--synth", action="store_true", help="frames/s of the synthetic data generator")
     parser.add_argument("--data", default=None, metavar="ROOT",
-                        help="KITTI-layout folder with sequences/00/image_0 (default: the shared one)")
+                        help="KITTI-layout folder with sequences/00/image_0 for the rows that read frames "
+                             "(default: $RAMVO_KITTI; with neither, generated frames)")
     parser.add_argument("--quick", action="store_true",
                         help="shorter timing loops (>= 5 runs, 0.5 s) for a rough look")
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from ramvo.bench import BenchOptions, format_table, kitti_frames, run_bench
+    from ramvo.bench import (
+        CLASSICAL,
+        KITTI_ENV,
+        NO_KITTI,
+        BenchOptions,
+        format_table,
+        kitti_frames,
+        run_bench,
+    )
+    from ramvo.device import cpu_info
     from ramvo.errors import BenchError
 
-    # the library falls back to generated frames where a folder has none; a --data the user
-    # names must hold them
-    if args.data is not None and not kitti_frames(Path(args.data)):
-        raise BenchError(f"--data {args.data}: no frames in {Path(args.data) / 'sequences' / '00' / 'image_0'}; "
-                         "give a KITTI-layout folder with sequences/00/image_0, or leave --data out")
     engines = ("torch", "onnx") if args.engine == "both" else (args.engine,)
     options = BenchOptions(
         threads=args.threads,
@@ -63,6 +66,14 @@ def run(args: argparse.Namespace) -> int:
            if args.quick else {}),
     )
     threads = options.thread_count()
+    # the library falls back to generated frames where a folder has none; a folder the user
+    # names must hold them
+    root = options.root()
+    if root is not None and not kitti_frames(root):
+        named = f"--data {args.data}" if args.data is not None else f"{KITTI_ENV}={root}"
+        raise BenchError(f"{named}: no frames in {root / 'sequences' / '00' / 'image_0'}; give a "
+                         "KITTI-layout folder with sequences/00/image_0, or leave it out")
+    reads_frames = options.timing and (options.stream or args.preprocess or CLASSICAL in args.configs)
 
     def progress(message: str) -> None:
         if not args.json:
@@ -74,8 +85,11 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(rows, indent=2))
     else:
         if options.timing:
-            print(f"# {threads} thread(s); latency at batch 1 (median, min-max); "
+            print(f"# {cpu_info().describe()}, {threads} thread(s); latency at batch 1 (median, min-max); "
                   "floor = GFLOP / matmul GFLOP/s; pairs/s @batch; train = samples/s @batch")
+        if reads_frames:
+            source = f"KITTI 00 of {root}" if root is not None else f"generated ({NO_KITTI})"
+            print(f"# frames: {source}")
         if options.overrides:
             print(f"# every network config with {', '.join(options.overrides)}")
         print(format_table(rows))

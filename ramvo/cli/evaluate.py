@@ -20,11 +20,11 @@ logger = logging.getLogger(__name__)
 
 _LEADING_NUMBER = re.compile(r"^(\d+)")
 HEADLINE = (
-    ("t_rel", "t_rel[%]", "{:.3f}"),
-    ("r_rel", "r_rel[deg/100m]", "{:.3f}"),
-    ("ate", "ATE[m]", "{:.3f}"),
-    ("rpe_trans", "RPE_trans[m]", "{:.4f}"),
-    ("rpe_rot", "RPE_rot[deg]", "{:.4f}"),
+    ("t_rel", "t_rel[%]", ".3f"),
+    ("r_rel", "r_rel[deg/100m]", ".3f"),
+    ("ate", "ATE[m]", ".3f"),
+    ("rpe_trans", "RPE_trans[m]", ".4f"),
+    ("rpe_rot", "RPE_rot[deg]", ".4f"),
 )
 
 
@@ -109,29 +109,19 @@ def _pairs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
 # ---------------------------------------------------------------- text output
 
 
-def _fmt(value: Any, spec: str) -> str:
-    return "-" if value is None else spec.format(value)
-
-
-def _table(rows: list[list[str]], header: list[str]) -> str:
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    lines = []
-    for r in [header, *rows]:
-        cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:])]
-        lines.append("  ".join(cells).rstrip())
-    return "\n".join(lines)
-
-
 def format_text(dicts: list[dict[str, Any]], mean: dict[str, Any] | None) -> str:
     """Readable summary table, per-length tables and notes."""
+    from ramvo.report import format_number, text_table
+
     header = ["pair", "poses"] + [h for _, h, _ in HEADLINE]
     rows = []
     for d in dicts:
-        rows.append([f"{d['gt']} vs {d['pred']}", str(d["n_poses"])] + [_fmt(d[k], s) for k, _, s in HEADLINE])
+        rows.append([f"{d['gt']} vs {d['pred']}", str(d["n_poses"])]
+                    + [format_number(d[k], s) for k, _, s in HEADLINE])
     if mean is not None:
-        rows.append([f"mean ({mean['n_pairs']} pairs)", ""] + [_fmt(mean[k], s) for k, _, s in HEADLINE])
+        rows.append([f"mean ({mean['n_pairs']} pairs)", ""] + [format_number(mean[k], s) for k, _, s in HEADLINE])
     out = [f"ATE after {dicts[0]['align']} alignment; t_rel, r_rel and RPE (delta 1 frame) without alignment",
-           _table(rows, header)]
+           text_table(header, rows)]
     for d in dicts:
         out.append("")
         if d["truncated"]:
@@ -143,9 +133,9 @@ def format_text(dicts: list[dict[str, Any]], mean: dict[str, Any] | None) -> str
             out.append(f"Sim(3) scale of {d['pred']}: {d['scale']:.4f}")
         out.append(f"per segment length, {d['pred']} ({d['gt_length_m']:.1f} m path, "
                    f"{d['n_segments']} segments):")
-        prow = [[f"{p['length']:g}", str(p["n_segments"]), _fmt(p["t_rel"], "{:.3f}"), _fmt(p["r_rel"], "{:.3f}")]
-                for p in d["per_length"]]
-        out.append(_table(prow, ["length[m]", "segments", "t_rel[%]", "r_rel[deg/100m]"]))
+        prow = [[f"{p['length']:g}", str(p["n_segments"]), format_number(p["t_rel"], ".3f"),
+                 format_number(p["r_rel"], ".3f")] for p in d["per_length"]]
+        out.append(text_table(["length[m]", "segments", "t_rel[%]", "r_rel[deg/100m]"], prow))
         if d.get("note"):
             out.append(d["note"])
     return "\n".join(out)

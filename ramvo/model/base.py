@@ -3,7 +3,7 @@ methods that :mod:`ramvo.model.cost`, ``ramvo bench`` and the experiments read."
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, Callable, ClassVar, NamedTuple, Sequence
 
 import torch
 import torch.nn as nn
@@ -46,6 +46,8 @@ class VOModel(nn.Module):
     """
 
     cfg: RamvoConfig
+    whole_image: ClassVar[bool] = True
+    """Whether one prediction reads every pixel of the pair (a baseline), not a few glimpses."""
 
     def infer(self, pair: torch.Tensor) -> RamvoOutput:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -289,6 +289,7 @@ class RamVO(VOModel):
 
     # ---- cost (see VOModel) -----------------------------------------------
     PARTS = ("glimpse", "core", "locator", "baseliner", "regressor")
+    whole_image = False
 
     @classmethod
     def cost_by_part(cls, cfg: RamvoConfig) -> tuple[dict[str, int], dict[str, int]]:

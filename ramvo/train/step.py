@@ -4,9 +4,10 @@ Shared by the trainer and by ``ramvo bench`` (which times exactly this), so
 both run the same code:
 
 1. forward with a stochastic policy, ``rollouts`` K rollouts of each pair (under bfloat16
-   autocast with ``precision="bf16"``, its outputs cast back to float32); per-rollout
-   ``L = MSE(xyz) + k MSE(rpy)`` and reward ``R = 1 / (1 + L)`` (detached); a model with
-   the ESP-VO head trains on the Gaussian NLL instead (the logged ``loss`` stays the MSE);
+   autocast where ``precision`` is "bf16", or "auto" on a CPU with native bfloat16, its
+   outputs cast back to float32); per-rollout ``L = MSE(xyz) + k MSE(rpy)`` and reward
+   ``R = 1 / (1 + L)`` (detached); a model with the ESP-VO head trains on the Gaussian NLL
+   instead (the logged ``loss`` stays the MSE);
    with K >= 2 each rollout's advantage is its reward minus the mean of the pair's other
    rollouts (leave-one-out), scaled to unit size;
 2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
@@ -29,6 +30,7 @@ import torch
 from torch import Tensor
 
 from ..configs import RamvoConfig
+from ..device import training_precision
 from .losses import gaussian_nll, supervised_loss
 from .ppo import PPOMemory, ppo_refine
 from .reinforce import leave_one_out, normalise, reinforce_losses, reward_from_loss
@@ -111,7 +113,7 @@ class HybridStep:
         self.memory = PPOMemory(capacity=max(1, cfg.ppo_memory))
 
     def _autocast(self, pair: Tensor) -> ContextManager[Any]:
-        if self.cfg.precision == "bf16":
+        if training_precision(self.cfg.precision, pair.device) == "bf16":
             return torch.autocast(pair.device.type, dtype=torch.bfloat16)
         return nullcontext()
 

@@ -55,6 +55,7 @@ from ..geometry import rebase
 from ..metrics import evaluate
 from ..model.factory import build_model
 from ..progress import progress_bar
+from ..report import finite
 from ..trajectory import write_kitti
 from . import distributed as D
 from .step import HybridStep, _Forward
@@ -538,7 +539,7 @@ class Trainer:
         # that a killed or resumed run never leaves a half or a repeated line
         with atomic_open(self.run_dir / "history.jsonl", encoding="utf-8") as fh:
             for rec in self.history:
-                fh.write(json.dumps({k: _jsonable(v) for k, v in rec.items()}) + "\n")
+                fh.write(json.dumps({k: finite(v) for k, v in rec.items()}) + "\n")
         if self._writer is not None:
             for k, v in record.items():
                 if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None and math.isfinite(v):
@@ -551,12 +552,6 @@ class Trainer:
                 parts.append(f"{k} {record[k]:.3f}")
         parts.append(f"{record['seconds']:.0f}s")
         log.info(" | ".join(parts))
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def train(config: RamvoConfig, options: TrainOptions) -> TrainResult:

@@ -1,0 +1,89 @@
+"""The experiment presets: the tables of the paper, each a list of configurations trained
+per seed and of baselines that need no training, with the names of their rows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from ..errors import ExperimentError
+
+#: Baselines evaluated without training.
+BASELINES = ("classical", "constant", "zero")
+
+#: Row names of the paper's tables (Tables II, III and V).
+LABELS: dict[str, str] = {
+    "center-1": "1 glimpse at center",
+    "random-1": "1 glimpse random",
+    "glimpses-4": "4 glimpses",
+    "glimpses-8": "8 glimpses",
+    "random-8": "8 glimpses random",
+    "glimpses-12": "12 glimpses",
+    "ppo-256": "PPO 256",
+    "ppo-512": "PPO 512",
+    "ppo-1024": "PPO 1024",
+    "deepvo": "DeepVO",
+    "deepvo-small": "DeepVO (small)",
+    "espvo-small": "ESP-VO (small)",
+    "classical": "classical VO (GT scale)",
+    "constant": "constant motion",
+    "zero": "zero motion",
+}
+
+
+@dataclass(frozen=True)
+class ExperimentPreset:
+    """One table: configurations trained per seed, then baselines without training."""
+
+    name: str
+    title: str
+    configs: tuple[str, ...]
+    baselines: tuple[str, ...] = ()
+    labels: Mapping[str, str] = field(default_factory=dict)
+    """Row names that differ from :data:`LABELS` in this table."""
+
+    def label(self, key: str) -> str:
+        return self.labels.get(key, LABELS.get(key, key))
+
+    @property
+    def entries(self) -> tuple[str, ...]:
+        """Configurations then baselines: the rows of the table, in order."""
+        return (*self.configs, *self.baselines)
+
+
+EXPERIMENTS: dict[str, ExperimentPreset] = {
+    p.name: p
+    for p in (
+        ExperimentPreset(
+            "table2", "The number of observations (paper Table II)",
+            ("center-1", "random-1", "glimpses-4", "glimpses-8", "random-8", "glimpses-12"),
+        ),
+        ExperimentPreset(
+            "table3", "PPO and the internal state capacity (paper Table III)",
+            ("ppo-256", "ppo-512", "ppo-1024"),
+        ),
+        ExperimentPreset(
+            "reinforce-vs-ppo", "REINFORCE against PPO, 8 glimpses and 1024 hidden units",
+            ("glimpses-8", "ppo-1024"),
+            labels={"glimpses-8": "REINFORCE 1024"},
+        ),
+        ExperimentPreset(
+            "uncertainty", "DeepVO against ESP-VO's uncertainty head (both small, for CPU budgets)",
+            ("deepvo-small", "espvo-small"),
+        ),
+        ExperimentPreset(
+            "baselines", "RAM-VO against its baselines (cf. paper Table V)",
+            ("ppo-256", "deepvo-small"), BASELINES,
+            labels={"ppo-256": "RAM-VO (PPO 256)"},
+        ),
+    )
+}
+
+
+def get_experiment(name: str) -> ExperimentPreset:
+    if name not in EXPERIMENTS:
+        raise ExperimentError(f"unknown experiment preset {name!r}; choose one of {', '.join(EXPERIMENTS)}")
+    return EXPERIMENTS[name]
+
+
+__all__ = ["BASELINES", "LABELS", "ExperimentPreset", "EXPERIMENTS", "get_experiment"]
