@@ -10,6 +10,7 @@ from conftest import tiny_overrides
 
 from ramvo.configs import get_config
 from ramvo.errors import PlotError
+from ramvo.experiment import EXPERIMENTS, ExperimentOptions, run_experiment
 from ramvo.plots.compute import compute_curve, plot_compute
 from ramvo.train.trainer import TrainOptions, train
 
@@ -42,3 +43,19 @@ def test_no_budget_trains_every_epoch(tiny_data: Path, cache_dir: Path, tmp_path
     assert png.stat().st_size > 10_000
     with pytest.raises(PlotError, match="no runs"):
         plot_compute({"tiny": []}, tmp_path / "none.png")
+
+
+def test_budget_experiment_gives_each_model_the_same_cpu_budget(tiny_data: Path, cache_dir: Path,
+                                                                tmp_path: Path) -> None:
+    preset = EXPERIMENTS["budget"]
+    assert preset.configs == ("ppo-256", "deepvo-small") and preset.compute_plot
+    opts = ExperimentOptions(preset="budget", data=tiny_data, out=tmp_path / "exp", seeds=1,
+                             overrides=(*tiny_overrides(), "budget_cpu_s=1e-6"), device="cpu",
+                             cache_dir=cache_dir, progress=False, max_batches_per_epoch=1)
+    res = run_experiment(opts)
+    # the budget, not the 10000 epochs of the preset, ended each training after its first epoch
+    assert [r["epochs"] for r in res.runs] == [1, 1]
+    assert all(r["cpu_seconds"] > 0 for r in res.runs)
+    assert res.files["compute"].stat().st_size > 10_000
+    assert "RAM-VO (PPO 256)" in res.markdown and "CPU-min, 1 epochs" in res.markdown
+    assert {r["status"] for r in run_experiment(opts).runs} == {"reused"}

@@ -41,6 +41,10 @@ class ExperimentPreset:
     baselines: tuple[str, ...] = ()
     labels: Mapping[str, str] = field(default_factory=dict)
     """Row names that differ from :data:`LABELS` in this table."""
+    overrides: tuple[str, ...] = ()
+    """``key=value`` config overrides of this table, applied to every config before ``--set``."""
+    compute_plot: bool = False
+    """Also draw validation error against training CPU time (``compute.png``)."""
 
     def label(self, key: str) -> str:
         return self.labels.get(key, LABELS.get(key, key))
@@ -50,6 +54,10 @@ class ExperimentPreset:
         """Configurations then baselines: the rows of the table, in order."""
         return (*self.configs, *self.baselines)
 
+
+BUDGET_CPU_S = 3600
+"""Training CPU seconds (all threads) each model gets in the ``budget`` table; ``--set
+budget_cpu_s=S`` changes it."""
 
 EXPERIMENTS: dict[str, ExperimentPreset] = {
     p.name: p
@@ -72,6 +80,14 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
             ("deepvo-small", "espvo-small"),
         ),
         ExperimentPreset(
+            "budget", f"RAM-VO against DeepVO (small) at equal training CPU time "
+            f"({BUDGET_CPU_S / 60:.0f} CPU-minutes each)",
+            ("ppo-256", "deepvo-small"),
+            labels={"ppo-256": "RAM-VO (PPO 256)"},
+            overrides=(f"budget_cpu_s={BUDGET_CPU_S}", "epochs=10000", "val_every=1"),
+            compute_plot=True,
+        ),
+        ExperimentPreset(
             "baselines", "RAM-VO against its baselines (cf. paper Table V)",
             ("ppo-256", "deepvo-small"), BASELINES,
             labels={"ppo-256": "RAM-VO (PPO 256)"},
@@ -86,4 +102,4 @@ def get_experiment(name: str) -> ExperimentPreset:
     return EXPERIMENTS[name]
 
 
-__all__ = ["BASELINES", "LABELS", "ExperimentPreset", "EXPERIMENTS", "get_experiment"]
+__all__ = ["BASELINES", "LABELS", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "get_experiment"]

@@ -185,6 +185,11 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
         "100-800 m; ATE is the RMSE after SE(3) alignment; lowest values in bold (classical VO with "
         "ground-truth scale excluded)."
     )
+    training = info.get("training") or {}
+    if any(t["cpu_minutes"] > 0 for t in training.values()):
+        lines.append("- training per run (mean over seeds; CPU time of every thread, training epochs only): "
+                     + "; ".join(f"{label} {t['cpu_minutes']:.1f} CPU-min, {t['epochs']:.0f} epochs"
+                                 for label, t in training.items()) + ".")
     defining = [o for o in info["overrides"] if o.partition("=")[0].strip() in ROW_DEFINING]
     if defining:
         lines.append(f"- the overrides {', '.join(defining)} apply to every configuration: rows keep their "

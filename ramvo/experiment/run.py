@@ -24,6 +24,8 @@ from ..errors import CheckpointError, ExperimentError
 from ..fileio import atomic_open, check_output_dir, read_json, write_json
 from ..geometry import rebase
 from ..metrics import sigma_coverage
+from ..plots.compute import plot_compute
+from ..plots.training import read_history
 from ..predict import Odometry
 from ..report import plural
 from ..train.trainer import TrainOptions, train
@@ -109,7 +111,7 @@ def plan_runs(preset: ExperimentPreset, opts: ExperimentOptions, runs_dir: Path)
     """Every config x seed with its run folder, built (and checked) before any training."""
     runs = []
     for name in preset.configs:
-        base = get_config(name, opts.overrides)
+        base = get_config(name, (*preset.overrides, *opts.overrides))
         for seed in range(opts.seeds):
             changes: dict[str, Any] = {"seed": seed}
             if opts.epochs is not None:
@@ -127,12 +129,17 @@ def _selected(preset: ExperimentPreset, configs: Sequence[str]) -> tuple[str, ..
     return tuple(c for c in preset.configs if c in configs) if configs else preset.configs
 
 
-def _epochs_done(last: Path) -> int | None:
-    """Epochs completed by the checkpoint ``last`` (None if there is none)."""
+def _finished(cfg: RamvoConfig, last: Path) -> bool | None:
+    """Whether the checkpoint ``last`` finished its training (all epochs, or the CPU budget
+    spent); None if there is no checkpoint."""
     if not last.exists():
         return None
     try:
-        return int(load_checkpoint(last)["epoch"])
+        state = load_checkpoint(last)
+        if int(state["epoch"]) >= cfg.epochs:
+            return True
+        spent = sum(float(r.get("cpu_seconds", 0.0)) for r in state.get("history", []))
+        return cfg.budget_cpu_s > 0 and spent >= cfg.budget_cpu_s
     except (CheckpointError, KeyError, TypeError, ValueError) as exc:
         raise ExperimentError(
             f"cannot tell how far the run in {last.parent.parent} got ({exc}); "
@@ -144,10 +151,10 @@ def _ensure_trained(run: _Run, opts: ExperimentOptions, split_name: str) -> str:
     """Train, resume or reuse ``run``; return what was done."""
     last = run.folder / "checkpoints" / "last.pt"
     cache = read_json(run.folder / "evaluation.json") or {}
-    if cache.get("last") == stamp(last) and cache.get("epochs_done") == run.config.epochs and last.exists():
+    if cache.get("last") == stamp(last) and cache.get("finished") and last.exists():
         return "reused"
-    done = _epochs_done(last)
-    if done is not None and done >= run.config.epochs:
+    done = _finished(run.config, last)
+    if done:
         return "reused"
     t0 = time.monotonic()
     train(run.config, TrainOptions(
@@ -156,8 +163,7 @@ def _ensure_trained(run: _Run, opts: ExperimentOptions, split_name: str) -> str:
         max_batches_per_epoch=opts.max_batches_per_epoch,
     ))
     status = "resumed" if done is not None else "trained"
-    log.info("%s seed %d: %s to epoch %d in %.0f s", run.key, run.seed, status, run.config.epochs,
-             time.monotonic() - t0)
+    log.info("%s seed %d: %s in %.0f s", run.key, run.seed, status, time.monotonic() - t0)
     return status
 
 
@@ -197,7 +203,7 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
         return integrate_targets(vectors), extra
 
     results = ev.evaluate(names, predict)
-    ev.save(last=stamp(last), epochs_done=run.config.epochs)
+    ev.save(last=stamp(last), finished=True)
     return results
 
 
@@ -222,6 +228,17 @@ def _evaluate_baseline(name: str, folder: Path, data: Path, names: Sequence[str]
     # the ground truth is part of the key: a changed dataset is evaluated again
     key["frames"] = {seq: len(gt[seq]) for seq in names}
     return Evaluator(folder, key, gt).evaluate(names, predict)
+
+
+def _training_cost(preset: ExperimentPreset, run_log: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per config label: the mean over its runs of the epochs trained and the training CPU minutes."""
+    out = {}
+    for key in preset.configs:
+        logs = [r for r in run_log if r["config"] == key]
+        if logs:
+            out[preset.label(key)] = {"epochs": float(np.mean([r["epochs"] for r in logs])),
+                                      "cpu_minutes": float(np.mean([r["cpu_seconds"] for r in logs])) / 60}
+    return out
 
 
 def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
@@ -270,8 +287,10 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         status = _ensure_trained(run, opts, split.name)
         results = _evaluate_run(run, opts, names, gt)
         configs.setdefault(run.key, run.config)
+        history = read_history(run.folder)
         run_log.append({"config": run.key, "seed": run.seed, "run": str(run.folder),
-                        "config_hash": run.config.config_hash(), "status": status})
+                        "config_hash": run.config.config_hash(), "status": status,
+                        "epochs": len(history), "cpu_seconds": sum(r.get("cpu_seconds", 0.0) for r in history)})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
     for name in preset.baselines:
         log.info("baseline %s", name)
@@ -287,13 +306,17 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         "split": {"name": split.name, "train": split.train, "val": split.val, "test": split.test},
         "seeds": list(range(opts.seeds)),
         "epochs": opts.epochs,
-        "overrides": list(opts.overrides),
+        "overrides": [*preset.overrides, *opts.overrides],
+        "training": _training_cost(preset, run_log),
         "constant_step_m": step,
         "configs": list(preset.configs),
         "partial": preset.configs != get_experiment(preset.name).configs,
     }
     markdown = format_markdown(info, summary, per_sequence, preset)
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
+    if preset.compute_plot:
+        by_config = {preset.label(k): [r.folder for r in runs if r.key == k] for k in preset.configs}
+        files["compute"] = plot_compute(by_config, out / "compute.png", title=preset.title)
     write_csv(files["csv"], rows)
     seconds = time.monotonic() - t0
     write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,
