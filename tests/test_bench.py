@@ -30,7 +30,7 @@ from ramvo.device import cpu_info
 from ramvo.errors import BenchError, ConfigError
 from ramvo.model.ramvo import RamVO
 
-torch.set_num_threads(2)
+pytestmark = pytest.mark.threads(2)
 
 TINY = ("height=64", "width=160", "hidden=16", "glimpses=3")
 """Overrides that make any preset quick to build, run and train."""
@@ -80,9 +80,9 @@ def test_no_timing_works_for_every_preset_and_the_baselines(capsys: pytest.Captu
     rows = run_json([*args, "--no-timing", "--engine", "both"], capsys)
     assert [r["config"] for r in rows if r["engine"] == "torch"] == list(PRESETS)
     for r in rows:
-        assert r["params"] >= 0 and 0 < r["data_fraction"] <= 1
+        assert (r["params"] == 0) == (r["config"] == "classical") and 0 < r["data_fraction"] <= 1, r
     classical = next(r for r in rows if r["config"] == "classical")
-    assert classical["params"] == 0 and classical["engine"] == "opencv" and classical["whole_image"]
+    assert classical["engine"] == "opencv" and classical["whole_image"]
     deepvo = next(r for r in rows if r["config"] == "deepvo")
     ramvo = next(r for r in rows if r["config"] == "ppo-256")
     assert deepvo["data_fraction"] == 1.0 and deepvo["whole_image"] and not ramvo["whole_image"]
