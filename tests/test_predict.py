@@ -25,13 +25,14 @@ def write_video(path: Path, frames: list[np.ndarray], fps: float = 10.0) -> Path
 
 def test_predict_a_video_writes_one_kitti_pose_per_frame(tiny_data: Path, tiny_run: Path, tmp_path: Path) -> None:
     images = sorted((tiny_data / "sequences" / "02" / "image_0").glob("*.png"))
-    frames = [cv2.resize(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), (620, 188)) for p in images]
+    # the model camera's size, to an even width (Motion-JPEG)
+    frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)[:, :1240] for p in images]
     video = write_video(tmp_path / "drive.avi", frames)
     ckpt, out = tiny_run / "checkpoints" / "best.pt", tmp_path / "drive.txt"
 
     proc = run_cli("predict", "--checkpoint", ckpt, "--video", video, "--out", out, "--no-progress")
     assert proc.returncode == 0, proc.stderr
-    assert "warning" not in proc.stderr, proc.stderr  # every announced frame was decoded
+    assert "warning" not in proc.stderr, proc.stderr  # every announced frame decoded, the model's frame size
     assert proc.stdout.strip() == f"{len(frames)} poses written to {out}"
     lines = out.read_text(encoding="utf-8").splitlines()
     assert len(lines) == len(frames) and all(len(line.split()) == 12 for line in lines)
