@@ -1,14 +1,33 @@
 """The public API resolves, and the CLI's --help imports no heavy module."""
 
+import importlib
 import subprocess
 import sys
+from importlib.metadata import version
+
+import pytest
 
 import ramvo
 
 
-def test_every_public_name_resolves():
-    for name in ramvo.__all__:
-        assert getattr(ramvo, name) is not None, name
+def test_version_dir_and_unknown_names():
+    assert "__version__" in ramvo.__all__ and ramvo.__version__ == version("ramvo")
+    assert sorted(dir(ramvo)) == sorted(ramvo.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'Ramvo'"):
+        ramvo.Ramvo  # noqa: B018 - the attribute access is the test
+
+
+SHADOWED = pytest.mark.xfail(strict=True, reason="once imported, the subpackage ramvo.train is the attribute "
+                                                 "ramvo.train and the lazy export of the function is not reached")
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=SHADOWED) if n == "train" else n
+                                  for n in ramvo.__all__ if n != "__version__"])
+def test_every_public_name_resolves(name: str):
+    """Each name is the function or class of that name, also once its module is loaded (as after any use)."""
+    importlib.import_module(ramvo._EXPORTS[name])
+    obj = getattr(ramvo, name)
+    assert callable(obj) and obj.__name__ == name, (name, obj)
 
 
 def test_help_lists_every_command_without_importing_torch():

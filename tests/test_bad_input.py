@@ -1,10 +1,10 @@
 """Bad input never crashes or writes anything: every command, through the CLI, in a subprocess.
 
-Each case checks that ``ramvo CMD`` exits with status 1, that stderr is a few
-lines at most with no traceback, ends with ``ramvo CMD: error: ...`` and names
-the offending file, key or value, and that no output was created. Cases about
-the output path also check that the command failed before any work (no cache
-built, no checkpoint loaded, no progress bar).
+Each case checks that ``ramvo CMD`` exits with status 1, that stderr is one
+``ramvo CMD: error: ...`` line (after OpenCV's own complaint, where it has one)
+with no traceback that names the offending file, key or value, and that no
+output was created. Cases about the output path also check that the command
+failed before any work (no cache built, no checkpoint loaded, no progress bar).
 
 Unreadable paths are paths *inside a regular file*: chmod 000 does not stop
 root. Checkpoints that must never be loaded are made of a pickled object whose
@@ -13,16 +13,13 @@ root. Checkpoints that must never be loaded are made of a pickled object whose
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from conftest import tiny_overrides
+from conftest import code_checkpoint, refused, run_cli, tiny_overrides
 
 TINY = [a for o in tiny_overrides() for a in ("--set", o)]
 #: a command that fails before any work must not take longer than this (a loaded machine
@@ -30,43 +27,8 @@ TINY = [a for o in tiny_overrides() for a in ("--set", o)]
 FAST_S = 30.0
 
 
-def ramvo(*args: object, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
-    return subprocess.run([sys.executable, "-m", "ramvo", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=cwd)
-
-
-def refused(proc: subprocess.CompletedProcess[str], command: str, *names: str) -> str:
-    """Assert a clean refusal (exit 1, a short stderr ending in one error line naming ``names``)."""
-    err = proc.stderr
-    assert proc.returncode == 1, f"exit {proc.returncode}\nstdout: {proc.stdout[-800:]}\nstderr: {err[-2000:]}"
-    assert "Traceback" not in err, err
-    lines = [line for line in err.strip().splitlines() if line.strip()]
-    assert 1 <= len(lines) <= 3, err
-    last = lines[-1]
-    assert last.startswith(f"ramvo {command}: error: "), err
-    for name in names:
-        assert name in last, f"{name!r} not in {last!r}"
-    return last
-
-
 def nothing_under(folder: Path) -> None:
     assert not folder.exists() or not [p for p in folder.rglob("*") if p.is_file()], sorted(folder.rglob("*"))
-
-
-def needs(command: str):
-    spec = importlib.util.find_spec(f"ramvo.cli.{command}")
-    return pytest.mark.skipif(spec is None, reason=f"`ramvo {command}` is not in this checkout yet")
-
-
-class _Exploit:
-    """Unpickling this runs ``open(marker, "w")``: a stand-in for code execution."""
-
-    def __init__(self, marker: str) -> None:
-        self.marker = marker
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
 
 
 # ---------------------------------------------------------------- fixtures
@@ -84,15 +46,13 @@ def _replace(path: Path, data: bytes) -> None:
 
 
 @pytest.fixture(scope="module")
-def bad(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def bad(tiny_data: Path, cache_dir: Path, tiny_run: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Bad datasets, image folders, checkpoints and files, made once for the module."""
     import cv2
     import numpy as np
     import torch
 
     from ramvo.checkpoint import FORMAT_VERSION, load_checkpoint
-    from ramvo.configs import get_config
-    from ramvo.train.trainer import TrainOptions, train
 
     root = tmp_path_factory.mktemp("bad-input")
     b: dict[str, Path] = {"root": root, "data": tiny_data, "cache": cache_dir}
@@ -100,12 +60,8 @@ def bad(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFacto
     b["file"].write_text("not a folder\n")
     b["marker"] = root / "pwned"
 
-    # a real checkpoint: 1 epoch of the tiny config
-    res = train(get_config("ppo-256", tiny_overrides()),
-                TrainOptions(data=tiny_data, split="synthetic", out=root / "run", cache_dir=cache_dir,
-                             epochs=1, progress=False, device="cpu"))
-    b["ckpt"] = res.last_checkpoint
-    state = load_checkpoint(res.last_checkpoint)
+    b["ckpt"] = tiny_run / "checkpoints" / "last.pt"  # a real checkpoint
+    state = load_checkpoint(b["ckpt"])
 
     b["ckpt_random"] = root / "random.pt"
     b["ckpt_random"].write_bytes(np.random.default_rng(0).bytes(50_000))
@@ -118,9 +74,7 @@ def bad(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFacto
     mismatched = dict(state, model=weights)
     b["ckpt_shapes"] = root / "shapes.pt"
     torch.save(mismatched, b["ckpt_shapes"])
-    b["ckpt_code"] = root / "code.pt"
-    torch.save(dict(state, payload=_Exploit(str(b["marker"]))), b["ckpt_code"])
-    assert not b["marker"].exists()
+    b["ckpt_code"] = code_checkpoint(root / "code.pt", b["marker"], state)
 
     frames = sorted((tiny_data / "sequences" / "02" / "image_0").glob("*.png"))
     png = frames[2].read_bytes()
@@ -166,14 +120,14 @@ def _no_code_ran(request: pytest.FixtureRequest):
 
 
 def _train(b: dict[str, Path], out: Path, *extra: object, data: Path | None = None, cache: Path | None = None):
-    return ramvo("train", "--config", "ppo-256", "--data", data or b["data"], "--split", "synthetic",
-                 "--out", out, "--cache", cache or b["cache"], "--epochs", "1", "--no-progress", "--device", "cpu",
-                 *TINY, *extra)
+    return run_cli("train", "--config", "ppo-256", "--data", data or b["data"], "--split", "synthetic",
+                   "--out", out, "--cache", cache or b["cache"], "--epochs", "1", "--no-progress", "--device", "cpu",
+                   *TINY, *extra)
 
 
 def test_train_unknown_config_lists_names(bad, tmp_path):
     out = tmp_path / "run"
-    last = refused(ramvo("train", "--config", "ppo-257", "--data", bad["data"], "--out", out), "train", "'ppo-257'")
+    last = refused(run_cli("train", "--config", "ppo-257", "--data", bad["data"], "--out", out), "train", "'ppo-257'")
     assert "valid names" in last and "ppo-256" in last and "demo" in last
     assert not out.exists()
 
@@ -225,7 +179,7 @@ def test_train_init_from_code_is_refused_before_work(bad, tmp_path):
 
 
 def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = None):
-    return ramvo("predict", "--checkpoint", ckpt or b["ckpt"], "--images", images, "--out", out, "--no-progress")
+    return run_cli("predict", "--checkpoint", ckpt or b["ckpt"], "--images", images, "--out", out, "--no-progress")
 
 
 @pytest.mark.parametrize("kind, words", [
@@ -260,7 +214,7 @@ def test_predict_bad_images(bad, tmp_path, kind, file, words):
 
 def test_predict_missing_video(bad, tmp_path):
     out, video = tmp_path / "traj.txt", tmp_path / "drive.mp4"
-    proc = ramvo("predict", "--checkpoint", bad["ckpt_code"], "--video", video, "--out", out)
+    proc = run_cli("predict", "--checkpoint", bad["ckpt_code"], "--video", video, "--out", out)
     refused(proc, "predict", str(video))  # checked before the checkpoint is read (the marker tells)
     assert not out.exists()
 
@@ -298,7 +252,7 @@ def test_predict_outputs_that_would_destroy_inputs_or_cannot_be_made(bad, tmp_pa
         if not Path("/proc/self").is_dir():
             pytest.skip("needs Linux /proc")
         out, name = Path("/proc/ramvo-traj.txt"), "takes no new file"
-    proc = ramvo("predict", "--checkpoint", ckpt, "--images", images, "--out", out, "--no-progress", *extra)
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", images, "--out", out, "--no-progress", *extra)
     last = refused(proc, "predict", str(out))
     assert name in last
     assert {p: p.read_bytes() for p in before} == before and not (tmp_path / "traj.txt").exists()
@@ -312,18 +266,17 @@ def test_predict_device_and_video_refused_before_work(bad, tmp_path, case):
     if case == "cuda-without-gpu":
         if torch.cuda.is_available():
             pytest.skip("this machine has a GPU")
-        proc = ramvo("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
-                     "--device", "cuda", "--no-progress")
+        proc = run_cli("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
+                       "--device", "cuda", "--no-progress")
         assert "no CUDA GPU" in refused(proc, "predict")
     elif case == "video-is-folder":
-        proc = ramvo("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
+        proc = run_cli("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
         assert "is a folder" in refused(proc, "predict", str(bad["imgs_mixed"]))
     else:  # FFmpeg's own complaint ("moov atom not found") is not printed before ramvo's line
         video = tmp_path / "drive.mp4"
         video.write_bytes(bytes(range(256)) * 20)
-        proc = ramvo("predict", "--checkpoint", bad["ckpt"], "--video", video, "--out", out)
+        proc = run_cli("predict", "--checkpoint", bad["ckpt"], "--video", video, "--out", out)
         assert "cannot open video" in refused(proc, "predict", str(video))
-        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()
 
 
@@ -357,7 +310,7 @@ def test_synth_bad_input(bad, tmp_path, case):
         args += ["--sequences", "7"]
         names = ["'7'", "two digits"]
     t0 = time.monotonic()
-    refused(ramvo("synth", *args), "synth", *names)
+    refused(run_cli("synth", *args), "synth", *names)
     assert time.monotonic() - t0 < FAST_S
     assert not out.exists()
 
@@ -367,7 +320,7 @@ def test_synth_bad_input(bad, tmp_path, case):
 
 def test_prepare_missing_data(tmp_path):
     cache = tmp_path / "cache"
-    refused(ramvo("prepare", "--data", tmp_path / "nope", "--cache", cache), "prepare", str(tmp_path / "nope"))
+    refused(run_cli("prepare", "--data", tmp_path / "nope", "--cache", cache), "prepare", str(tmp_path / "nope"))
     assert not cache.exists()
 
 
@@ -381,14 +334,15 @@ def test_prepare_bad_frame_named(bad, tmp_path, kind):
         frame = data / "sequences" / "01" / "image_0" / "000007.png"
         _replace(frame, b"GIF89a, or maybe a text file\n")
     cache = tmp_path / "cache"
-    proc = ramvo("prepare", "--data", data, "--cache", cache, "--workers", "1", "--no-progress")
-    refused(proc, "prepare", str(frame), "cannot decode")
+    proc = run_cli("prepare", "--data", data, "--cache", cache, "--workers", "1", "--no-progress")
+    # OpenCV logs its own complaint about a file that starts like a GIF
+    refused(proc, "prepare", str(frame), "cannot decode", library_lines=1 if kind == "not-an-image" else 0)
     # a failed build leaves at most its (hidden, resumable) partial folder, never a cache that looks done
     assert not (dataset_cache_dir(data, cache) / frame.parts[-3]).exists()
 
 
 def test_prepare_unknown_sequence_lists_available(bad, tmp_path):
-    last = refused(ramvo("prepare", "--data", bad["data"], "--sequences", "07", "--cache", tmp_path / "c"),
+    last = refused(run_cli("prepare", "--data", bad["data"], "--sequences", "07", "--cache", tmp_path / "c"),
                    "prepare", "07")
     assert "available: 00, 01, 02" in last
     assert not (tmp_path / "c").exists()
@@ -396,7 +350,7 @@ def test_prepare_unknown_sequence_lists_available(bad, tmp_path):
 
 def test_prepare_cache_under_a_file(bad):
     cache = bad["file"] / "cache"
-    refused(ramvo("prepare", "--data", bad["data"], "--cache", cache, "--no-progress"), "prepare", str(cache))
+    refused(run_cli("prepare", "--data", bad["data"], "--cache", cache, "--no-progress"), "prepare", str(cache))
 
 
 # ---------------------------------------------------------------- evaluate (light; see test_cli_evaluate.py)
@@ -404,19 +358,18 @@ def test_prepare_cache_under_a_file(bad):
 
 def test_evaluate_missing_gt(bad, tmp_path):
     gt = tmp_path / "gt.txt"
-    refused(ramvo("evaluate", "--gt", gt, "--pred", bad["data"] / "poses" / "00.txt"), "evaluate", str(gt))
+    refused(run_cli("evaluate", "--gt", gt, "--pred", bad["data"] / "poses" / "00.txt"), "evaluate", str(gt))
 
 
 def test_evaluate_plot_under_a_file(bad):
     poses = bad["data"] / "poses" / "00.txt"
     plots = bad["file"] / "plots"
-    refused(ramvo("evaluate", "--gt", poses, "--pred", poses, "--plot", plots), "evaluate", str(plots))
+    refused(run_cli("evaluate", "--gt", poses, "--pred", poses, "--plot", plots), "evaluate", str(plots))
 
 
 # ---------------------------------------------------------------- experiment, plot, bench, export
 
 
-@needs("experiment")
 @pytest.mark.parametrize("case", ["preset", "key", "out-under-file", "missing-data"])
 def test_experiment_bad_input(bad, tmp_path, case):
     out = tmp_path / "exp"
@@ -436,56 +389,50 @@ def test_experiment_bad_input(bad, tmp_path, case):
         args["--data"] = tmp_path / "nope"
         names = [str(tmp_path / "nope")]
     t0 = time.monotonic()
-    refused(ramvo("experiment", *[x for kv in args.items() for x in kv], *extra, "--no-progress"), "experiment",
+    refused(run_cli("experiment", *[x for kv in args.items() for x in kv], *extra, "--no-progress"), "experiment",
             *names)
     assert time.monotonic() - t0 < FAST_S
     assert not out.exists() and not (tmp_path / "cache").exists()
 
 
-@needs("plot")
 def test_plot_out_checked_before_the_checkpoint(bad, tmp_path):
     out = tmp_path / "nodir" / "glimpses.png"
-    refused(ramvo("plot", "glimpses", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out),
+    refused(run_cli("plot", "glimpses", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out),
             "plot", str(out))
 
 
-@needs("plot")
 def test_plot_trajectories_missing_gt(tmp_path):
     gt, out = tmp_path / "gt.txt", tmp_path / "traj.png"
-    refused(ramvo("plot", "trajectories", "--gt", gt, "--pred", gt, "--out", out), "plot", str(gt))
+    refused(run_cli("plot", "trajectories", "--gt", gt, "--pred", gt, "--out", out), "plot", str(gt))
     assert not out.exists()
 
 
-@needs("bench")
 @pytest.mark.parametrize("case", ["config", "key"])
 def test_bench_bad_config(case):
     if case == "config":
-        last = refused(ramvo("bench", "--config", "ppo-2048", "--no-timing"), "bench", "'ppo-2048'")
+        last = refused(run_cli("bench", "--config", "ppo-2048", "--no-timing"), "bench", "'ppo-2048'")
         assert "ppo-256" in last
     else:
-        last = refused(ramvo("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
+        last = refused(run_cli("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
         assert "glimpses" in last
 
 
-@needs("bench")
 def test_bench_missing_data_folder():
-    proc = ramvo("bench", "--config", "ppo-256", "--no-timing", "--data", "/nonexistent-kitti")
+    proc = run_cli("bench", "--config", "ppo-256", "--no-timing", "--data", "/nonexistent-kitti")
     assert "sequences/00/image_0" in refused(proc, "bench", "/nonexistent-kitti")
 
 
-@needs("export")
 def test_export_checkpoint_with_code_refused(bad, tmp_path):
     out = tmp_path / "model.onnx"
-    proc = ramvo("export", "--checkpoint", bad["ckpt_code"], "--onnx", out)
+    proc = run_cli("export", "--checkpoint", bad["ckpt_code"], "--onnx", out)
     assert "could run code" in refused(proc, "export", str(bad["ckpt_code"]))
     assert not list(tmp_path.iterdir())
 
 
-@needs("export")
 @pytest.mark.parametrize("where", ["missing-folder", "under-file"])
 def test_export_unwritable_out_fails_before_work(bad, tmp_path, where):
     out = tmp_path / "nodir" / "model.onnx" if where == "missing-folder" else bad["file"] / "model.onnx"
     t0 = time.monotonic()
-    refused(ramvo("export", "--checkpoint", bad["ckpt_code"], "--onnx", out), "export", str(out))
+    refused(run_cli("export", "--checkpoint", bad["ckpt_code"], "--onnx", out), "export", str(out))
     assert time.monotonic() - t0 < FAST_S
     assert not out.exists()

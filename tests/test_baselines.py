@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn as nn
+from conftest import KITTI, needs_kitti
 
 from ramvo.baselines.classical import (
     ClassicalSettings,
@@ -30,13 +31,6 @@ from ramvo.model.deepvo import (
     encoder_shapes,
 )
 from ramvo.train.losses import gaussian_nll
-
-torch.set_num_threads(2)
-
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-KITTI = SHARED / "data" / "kitti"
-needs_kitti = pytest.mark.skipif(not (KITTI / "sequences" / "07" / "image_0").is_dir(),
-                                 reason="shared KITTI subset not available")
 
 
 def deepvo_config(**changes) -> RamvoConfig:

@@ -27,8 +27,6 @@ from ramvo.configs import PRESETS, get_config
 from ramvo.errors import BenchError, ConfigError
 from ramvo.model.ramvo import RamVO
 
-torch.set_num_threads(2)
-
 TINY = ("height=64", "width=160", "hidden=16", "glimpses=3")
 """Overrides that make any preset quick to build, run and train."""
 QUICK = dict(threads=1, overrides=TINY, warmup=1, latency_runs=3, latency_seconds=0.0,
@@ -77,14 +75,13 @@ def test_no_timing_works_for_every_preset_and_the_baselines(capsys: pytest.Captu
     rows = run_json([*args, "--no-timing", "--engine", "both"], capsys)
     assert [r["config"] for r in rows if r["engine"] == "torch"] == list(PRESETS)
     for r in rows:
-        assert r["params"] >= 0 and 0 < r["data_fraction"] <= 1
+        assert (r["params"] == 0) == (r["config"] == "classical") and 0 < r["data_fraction"] <= 1, r
     classical = next(r for r in rows if r["config"] == "classical")
-    assert classical["params"] == 0 and classical["engine"] == "opencv"
-    if "deepvo" in PRESETS:
-        deepvo = next(r for r in rows if r["config"] == "deepvo")
-        ramvo = next(r for r in rows if r["config"] == "ppo-256")
-        assert deepvo["data_fraction"] == 1.0
-        assert deepvo["gflop_per_pair"] > 20 * ramvo["gflop_per_pair"]
+    assert classical["engine"] == "opencv"
+    deepvo = next(r for r in rows if r["config"] == "deepvo")
+    ramvo = next(r for r in rows if r["config"] == "ppo-256")
+    assert deepvo["data_fraction"] == 1.0
+    assert deepvo["gflop_per_pair"] > 20 * ramvo["gflop_per_pair"]
     # the readable table of counts has no empty timing columns
     assert main(["bench", "--config", "ppo-256", "--config", "classical", "--no-timing"]) == 0
     table = capsys.readouterr().out

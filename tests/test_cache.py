@@ -7,18 +7,18 @@ import os
 import pickle
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from test_kitti import (
+from conftest import (
     KITTI,
-    assert_one_line_error,
+    cli_argv,
     make_kitti,
     needs_kitti,
+    refused,
     run_cli,
     truncate,
 )
@@ -229,7 +229,7 @@ def test_cli_prepare_builds_then_reuses(tmp_path: Path) -> None:
 def test_cli_bad_workers(tmp_path: Path) -> None:
     root = make_kitti(tmp_path / "data", n=2)
     proc = run_cli("prepare", "--data", str(root), "--workers", "0", "--cache", str(tmp_path / "c"))
-    assert_one_line_error(proc, "--workers must be at least 1")
+    refused(proc, "prepare", "--workers must be at least 1")
 
 
 @needs_kitti
@@ -239,8 +239,7 @@ def test_killed_prepare_leaves_no_cache_and_resumes(tmp_path: Path) -> None:
     base = dataset_cache_dir(KITTI, cdir)
     progress_file = base / ".00.partial" / "progress.json"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ramvo", "prepare", "--data", str(KITTI), "--sequences", "00",
-         "--cache", str(cdir), "--workers", "1", "--no-progress"],
+        cli_argv("prepare", "--data", KITTI, "--sequences", "00", "--cache", cdir, "--workers", "1", "--no-progress"),
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
     try:

@@ -9,32 +9,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import KITTI_POSES, PREDICTIONS, needs_predictions, refused, run_cli
 
 from ramvo.trajectory import read_kitti, write_kitti
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-GT_DIR = SHARED / "data" / "kitti-poses"
-PRED_DIR = SHARED / "data" / "ramvo-authors-predictions"
-needs_shared = pytest.mark.skipif(not PRED_DIR.is_dir(), reason="shared KITTI data not available")
+
+def evaluate(*args: object) -> subprocess.CompletedProcess[str]:
+    return run_cli("evaluate", *args)
 
 
-def ramvo(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "ramvo", "evaluate", *map(str, args)],
-        capture_output=True, text=True, timeout=120, cwd=cwd,
-    )
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess[str], *fragments: str) -> str:
-    assert proc.returncode == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("ramvo evaluate: error: ")
-    for f in fragments:
-        assert f in lines[0], lines[0]
-    assert proc.stdout == ""
-    return lines[0]
+def refused_evaluate(proc: subprocess.CompletedProcess[str], *names: str) -> str:
+    """A clean refusal of ``ramvo evaluate`` (see :func:`refused`), with nothing on stdout."""
+    assert proc.stdout == "", proc.stdout
+    return refused(proc, "evaluate", *names)
 
 
 def line_poses(n: int, scale: float = 1.0, step: float = 1.5) -> np.ndarray:
@@ -57,10 +44,11 @@ def pair(tmp_path: Path) -> tuple[Path, Path]:
 # ---------------------------------------------------------------- normal use
 
 
-@needs_shared
+@needs_predictions
 def test_done_when_command(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    proc = ramvo("--gt", GT_DIR / "00.txt", "--pred", PRED_DIR / "00_ppo_1024.txt", "--truncate", "--plot", out)
+    proc = evaluate("--gt", KITTI_POSES / "00.txt", "--pred", PREDICTIONS / "00_ppo_1024.txt", "--truncate",
+                    "--plot", out)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     text = proc.stdout
@@ -80,7 +68,7 @@ def test_done_when_command(tmp_path: Path) -> None:
 
 def test_json_single_pair(pair: tuple[Path, Path]) -> None:
     gt, pred = pair
-    proc = ramvo("--gt", gt, "--pred", pred, "--json", "--align", "sim3")
+    proc = evaluate("--gt", gt, "--pred", pred, "--json", "--align", "sim3")
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     for key in ("t_rel", "r_rel", "ate", "rpe_trans", "rpe_rot", "align", "n_poses", "per_length", "n_segments"):
@@ -93,7 +81,7 @@ def test_json_single_pair(pair: tuple[Path, Path]) -> None:
 
 def test_text_table(pair: tuple[Path, Path]) -> None:
     gt, pred = pair
-    proc = ramvo("--gt", gt, "--pred", pred)
+    proc = evaluate("--gt", gt, "--pred", pred)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     header = next(line for line in lines if line.startswith("pair"))
@@ -107,21 +95,21 @@ def test_short_trajectory_note(tmp_path: Path) -> None:
     straight[:, 2, 3] = np.arange(40) * 1.5  # 58.5 m
     write_kitti(gt, straight)
     write_kitti(pred, line_poses(40, scale=1.1))
-    proc = ramvo("--gt", gt, "--pred", pred)
+    proc = evaluate("--gt", gt, "--pred", pred)
     assert proc.returncode == 0, proc.stderr
     assert "no 100 m segment: trajectory is only 58.5 m long; t_rel/r_rel undefined, see ATE and RPE" in proc.stdout
-    proc = ramvo("--gt", gt, "--pred", pred, "--json", "--plot", tmp_path / "plots")
+    proc = evaluate("--gt", gt, "--pred", pred, "--json", "--plot", tmp_path / "plots")
     d = json.loads(proc.stdout)
     assert d["t_rel"] is None and d["r_rel"] is None and d["n_segments"] == 0 and "note" in d
     assert "NaN" not in proc.stdout
     assert len(list((tmp_path / "plots").glob("*.png"))) == 2
 
 
-@needs_shared
+@needs_predictions
 def test_short_07_prefix(tmp_path: Path) -> None:
     gt = tmp_path / "07.txt"
-    write_kitti(gt, read_kitti(GT_DIR / "07.txt")[:160])
-    proc = ramvo("--gt", gt, "--pred", gt)
+    write_kitti(gt, read_kitti(KITTI_POSES / "07.txt")[:160])
+    proc = evaluate("--gt", gt, "--pred", gt)
     assert proc.returncode == 0, proc.stderr
     assert "no 100 m segment: trajectory is only 90.6 m long; t_rel/r_rel undefined, see ATE and RPE" in proc.stdout
 
@@ -132,10 +120,10 @@ def test_tum_format(tmp_path: Path) -> None:
     gt, pred = tmp_path / "gt.tum", tmp_path / "pred.tum"
     write_tum(gt, np.arange(120) * 0.1, line_poses(120))
     write_tum(pred, np.arange(120) * 0.1, line_poses(120, scale=0.9))
-    proc = ramvo("--gt", gt, "--pred", pred, "--format", "tum", "--json")
+    proc = evaluate("--gt", gt, "--pred", pred, "--format", "tum", "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["n_poses"] == 120
-    assert_one_line_error(ramvo("--gt", gt, "--pred", pred), "gt.tum, line 1", "has 8 numbers", "--format tum")
+    refused_evaluate(evaluate("--gt", gt, "--pred", pred), "gt.tum, line 1", "has 8 numbers", "--format tum")
 
 
 # ---------------------------------------------------------------- several pairs
@@ -148,12 +136,12 @@ def test_repeated_pairs_and_mean(tmp_path: Path) -> None:
         write_kitti(g, line_poses(150))
         write_kitti(p, line_poses(150, scale=s))
         files += ["--gt", g, "--pred", p]
-    proc = ramvo(*files, "--json")
+    proc = evaluate(*files, "--json")
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert [x["pred"] for x in d["pairs"]] == ["p0.txt", "p1.txt"]
     assert d["mean"]["t_rel"] == pytest.approx((d["pairs"][0]["t_rel"] + d["pairs"][1]["t_rel"]) / 2)
-    text = ramvo(*files).stdout
+    text = evaluate(*files).stdout
     assert "mean (2 pairs)" in text
 
 
@@ -165,7 +153,7 @@ def test_dirs_match_by_leading_number(tmp_path: Path) -> None:
         write_kitti(gdir / f"{seq}.txt", line_poses(130))
     for name in ("00_ppo_1024", "00_reinforce", "05", "99_lost"):
         write_kitti(pdir / f"{name}.txt", line_poses(130, scale=1.1))
-    proc = ramvo("--gt-dir", gdir, "--pred-dir", pdir, "--json", "--plot", tmp_path / "plots")
+    proc = evaluate("--gt-dir", gdir, "--pred-dir", pdir, "--json", "--plot", tmp_path / "plots")
     assert proc.returncode == 0, proc.stderr
     d = json.loads(proc.stdout)
     assert [(x["gt"], x["pred"]) for x in d["pairs"]] == [
@@ -179,10 +167,10 @@ def test_dirs_match_by_leading_number(tmp_path: Path) -> None:
 # ---------------------------------------------------------------- refusals
 
 
-@needs_shared
+@needs_predictions
 def test_length_mismatch_names_both_counts() -> None:
-    proc = ramvo("--gt", GT_DIR / "00.txt", "--pred", PRED_DIR / "00_ppo_1024.txt")
-    assert_one_line_error(proc, "4541", "4480", "--truncate")
+    proc = evaluate("--gt", KITTI_POSES / "00.txt", "--pred", PREDICTIONS / "00_ppo_1024.txt")
+    refused_evaluate(proc, "4541", "4480", "--truncate")
 
 
 def _bad_file(tmp_path: Path, content: bytes) -> Path:
@@ -207,32 +195,32 @@ GOOD_LINE = b"1 0 0 0 0 1 0 0 0 0 1 0\n"
 )
 def test_bad_files(tmp_path: Path, pair: tuple[Path, Path], content: bytes, fragments: list[str]) -> None:
     gt, _ = pair
-    assert_one_line_error(ramvo("--gt", gt, "--pred", _bad_file(tmp_path, content)), *fragments)
+    refused_evaluate(evaluate("--gt", gt, "--pred", _bad_file(tmp_path, content)), *fragments)
 
 
 def test_missing_path_and_folder(tmp_path: Path, pair: tuple[Path, Path]) -> None:
     gt, _ = pair
-    assert_one_line_error(ramvo("--gt", gt, "--pred", tmp_path / "nope.txt"), "nope.txt does not exist")
-    assert_one_line_error(ramvo("--gt", tmp_path, "--pred", gt), "is a folder")
+    refused_evaluate(evaluate("--gt", gt, "--pred", tmp_path / "nope.txt"), "nope.txt does not exist")
+    refused_evaluate(evaluate("--gt", tmp_path, "--pred", gt), "is a folder")
 
 
 def test_argument_combinations(tmp_path: Path, pair: tuple[Path, Path]) -> None:
     gt, pred = pair
-    assert_one_line_error(ramvo(), "nothing to evaluate")
-    assert_one_line_error(ramvo("--gt", gt), "1 --gt but 0 --pred")
-    assert_one_line_error(ramvo("--gt", gt, "--pred", pred, "--gt-dir", tmp_path), "not both")
-    assert_one_line_error(ramvo("--gt-dir", tmp_path), "go together")
-    assert_one_line_error(ramvo("--gt-dir", tmp_path / "x", "--pred-dir", tmp_path), "does not exist")
+    refused_evaluate(evaluate(), "nothing to evaluate")
+    refused_evaluate(evaluate("--gt", gt), "1 --gt but 0 --pred")
+    refused_evaluate(evaluate("--gt", gt, "--pred", pred, "--gt-dir", tmp_path), "not both")
+    refused_evaluate(evaluate("--gt-dir", tmp_path), "go together")
+    refused_evaluate(evaluate("--gt-dir", tmp_path / "x", "--pred-dir", tmp_path), "does not exist")
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert_one_line_error(ramvo("--gt-dir", tmp_path, "--pred-dir", empty), "no .txt file")
+    refused_evaluate(evaluate("--gt-dir", tmp_path, "--pred-dir", empty), "no .txt file")
 
 
 def test_plot_path_is_checked_before_work(tmp_path: Path, pair: tuple[Path, Path]) -> None:
     gt, pred = pair
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert_one_line_error(ramvo("--gt", gt, "--pred", pred, "--plot", blocker), "not a folder")
+    refused_evaluate(evaluate("--gt", gt, "--pred", pred, "--plot", blocker), "not a folder")
 
 
 def test_help_is_fast() -> None:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
+import re
 import warnings
 
 import pytest
+from conftest import refused, run_cli
 
 from ramvo.configs import PRESETS, RamvoConfig, field_names, get_config, parse_override
 from ramvo.errors import ConfigError
@@ -148,7 +148,7 @@ def test_dict_round_trip_hash_and_replace():
     assert RamvoConfig.from_dict(d) == cfg
     assert RamvoConfig.from_dict({"hidden": 256}).hidden == 256
     h = cfg.config_hash()
-    assert len(h) == 8 and int(h, 16) >= 0
+    assert re.fullmatch("[0-9a-f]{8}", h), h
     assert RamvoConfig.from_dict(d).config_hash() == h
     assert cfg.replace(epochs=8).config_hash() != h
     # only the fields that differ from the defaults enter the hash
@@ -170,29 +170,23 @@ def test_int_is_accepted_for_float_fields():
     assert cfg.lr == 1.0 and isinstance(cfg.lr, float) and isinstance(cfg.rot_weight, float)
 
 
-def _ramvo(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ramvo", "configs", *args],
-                          capture_output=True, text=True, timeout=60)
-
-
 def test_cli_lists_every_preset():
-    result = _ramvo()
+    result = run_cli("configs")
     assert result.returncode == 0, result.stderr
     lines = result.stdout.strip().splitlines()
     assert [line.split()[0] for line in lines] == NAMES
-    listed = json.loads(_ramvo("--json").stdout)
+    listed = json.loads(run_cli("configs", "--json").stdout)
     assert list(listed) == NAMES and listed["ppo-256"]["hidden"] == 256
 
 
 def test_cli_prints_one_config_with_overrides():
-    result = _ramvo("demo", "--set", "hidden=128", "--set", "epochs=2", "--json")
+    result = run_cli("configs", "demo", "--set", "hidden=128", "--set", "epochs=2", "--json")
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     assert data["hidden"] == 128 and data["epochs"] == 2 and data["name"] == "demo"
-    text = _ramvo("ppo-256").stdout
+    text = run_cli("configs", "ppo-256").stdout
     assert "hidden" in text and "256" in text
-    bad = _ramvo("nope")
-    assert bad.returncode == 1 and "valid names" in bad.stderr
+    refused(run_cli("configs", "nope"), "configs", "'nope'", "valid names")
 
 
 def test_deepvo_presets_have_no_attention():

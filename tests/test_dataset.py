@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_kitti import KITTI, make_kitti, needs_kitti, synthetic_poses
+from conftest import KITTI, make_kitti, needs_kitti, synthetic_poses
 from torch.utils.data import DataLoader
 
 from ramvo.data.cache import CachedSequence, build_cache

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import tiny_overrides
+from conftest import refused, run_main, tiny_overrides
 
 from ramvo.configs import get_config
 from ramvo.errors import ConfigError, DataError, ExperimentError
@@ -239,8 +239,5 @@ def test_missing_data_folder(tmp_path, cache_dir):
 
 
 def test_cli_error_is_one_line(tmp_path, capsys):
-    from ramvo.cli import main
-
-    rc = main(["experiment", "--preset", "table9", "--data", str(tmp_path), "--out", str(tmp_path / "x")])
-    err = capsys.readouterr().err.strip()
-    assert rc == 1 and "\n" not in err and err.startswith("ramvo experiment: error: unknown experiment preset")
+    proc = run_main(capsys, "experiment", "--preset", "table9", "--data", tmp_path, "--out", tmp_path / "x")
+    refused(proc, "experiment", "unknown experiment preset 'table9'")

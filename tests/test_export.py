@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import KITTI, needs_kitti
 
 from ramvo.cli import main
 from ramvo.configs import get_config
@@ -25,22 +26,10 @@ from ramvo.export import (  # noqa: E402 - after the importorskip
     max_abs_diff,
 )
 
-torch.set_num_threads(2)
-
-KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti"
-FRAMES = KITTI / "sequences" / "00" / "image_0"
-
 
 def small(name: str = "ppo-256", *extra: str):
     """A learned-policy config small enough to export in a second."""
     return get_config(name, ["height=96", "width=320", "hidden=32", "glimpses=3", *extra])
-
-
-def real_frames(n: int) -> list[Path]:
-    files = sorted(FRAMES.glob("*.webp")) + sorted(FRAMES.glob("*.png"))
-    if len(files) < n:
-        pytest.skip(f"needs {n} real KITTI frames in {FRAMES}")
-    return files[:n]
 
 
 @pytest.fixture(scope="module")
@@ -81,10 +70,11 @@ def exported() -> tuple:
 
 # ---- the engine ------------------------------------------------------------------
 
+@needs_kitti
 def test_onnx_equals_torch_on_real_frames(odometries: tuple):
     """Two real KITTI frames, preprocessed and normalised as in prediction: the exported
     graph and PyTorch agree to 1e-4 on the pose and the glimpse locations."""
-    paths = real_frames(2)
+    paths = sorted((KITTI / "sequences" / "00" / "image_0").iterdir())[:2]
     vo, onnx_vo = odometries
     pair = np.stack([vo._prepare(p, i) for i, p in enumerate(paths)])[None]
     x = torch.from_numpy(pair)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import KITTI_POSES, needs_poses
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -13,8 +12,7 @@ from scipy.spatial.transform import Rotation
 from ramvo import geometry as g
 from ramvo.errors import GeometryError
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-KITTI_00 = SHARED / "data" / "kitti-poses" / "00.txt"
+KITTI_00 = KITTI_POSES / "00.txt"
 
 angle = st.floats(-np.pi, np.pi, allow_nan=False)
 pitch_angle = st.floats(-np.pi / 2 + 1e-2, np.pi / 2 - 1e-2, allow_nan=False)
@@ -92,7 +90,7 @@ def test_integrate_1000_relative_poses_equals_direct_product() -> None:
     assert np.allclose(g.relative_poses(out), T, atol=1e-9)
 
 
-@pytest.mark.skipif(not KITTI_00.is_file(), reason="shared KITTI poses not available")
+@needs_poses
 def test_relative_integrate_round_trip_on_kitti_00() -> None:
     T = np.loadtxt(KITTI_00).reshape(-1, 3, 4)
     T = g.to_homogeneous(T)

@@ -20,13 +20,12 @@ import random
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import torch
-from conftest import tiny_overrides
+from conftest import cli_argv, refused, tiny_overrides
 
 from ramvo.checkpoint import load_checkpoint, save_checkpoint
 from ramvo.errors import RamvoError
@@ -35,18 +34,16 @@ TINY = [a for o in tiny_overrides() for a in ("--set", o)]
 EPOCHS = 3
 BATCHES = 2  # updates an epoch (--max-batches): 6 in all, each followed by a checkpoint
 # the subprocesses compute with as many threads as this process, which trains the reference run
-ENV = {**os.environ, "OMP_NUM_THREADS": str(torch.get_num_threads()), "PYTHONDONTWRITEBYTECODE": "1"}
+# (torch starts with MKL's thread count where OMP_NUM_THREADS and MKL_NUM_THREADS differ)
+THREADS = str(torch.get_num_threads())
+ENV = {**os.environ, "OMP_NUM_THREADS": THREADS, "MKL_NUM_THREADS": THREADS, "PYTHONDONTWRITEBYTECODE": "1"}
 TMP_NAME = re.compile(r"^\..+\.tmp$")
 
 
-def _cmd(*args: object) -> list[str]:
-    return [sys.executable, "-m", "ramvo", *map(str, args)]
-
-
 def _train_cmd(data: Path, cache: Path, out: Path, *extra: object) -> list[str]:
-    return _cmd("train", "--config", "ppo-256", "--data", data, "--split", "synthetic", "--out", out,
-                "--cache", cache, "--epochs", EPOCHS, "--max-batches", BATCHES, "--no-progress", "--device", "cpu",
-                "--deterministic", "--checkpoint-seconds", "0", *TINY, *extra)
+    return cli_argv("train", "--config", "ppo-256", "--data", data, "--split", "synthetic", "--out", out,
+                    "--cache", cache, "--epochs", EPOCHS, "--max-batches", BATCHES, "--no-progress",
+                    "--device", "cpu", "--deterministic", "--checkpoint-seconds", "0", *TINY, *extra)
 
 
 def _run(cmd: list[str], timeout: float = 300) -> subprocess.CompletedProcess[str]:
@@ -235,23 +232,21 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tiny_data, cache_
 def test_non_finite_loss_names_the_step(tiny_data, cache_dir, tmp_path):
     out = tmp_path / "run"
     # lr=1e30: the first update is finite (and checkpointed), the second loss is not
-    cmd = _cmd("train", "--config", "random-8", "--data", tiny_data, "--split", "synthetic", "--out", out,
-               "--cache", cache_dir, "--epochs", "1", "--no-progress", "--device", "cpu",
-               "--checkpoint-seconds", "0", *TINY, "--set", "lr=1e30")
-    proc = _run(cmd)
-    assert proc.returncode == 1, proc.stderr[-3000:]
-    assert "Traceback" not in proc.stderr, proc.stderr
-    last_line = proc.stderr.strip().splitlines()[-1]
-    assert last_line.startswith("ramvo train: error: non-finite loss"), proc.stderr
+    cmd = cli_argv("train", "--config", "random-8", "--data", tiny_data, "--split", "synthetic", "--out", out,
+                   "--cache", cache_dir, "--epochs", "1", "--no-progress", "--device", "cpu",
+                   "--checkpoint-seconds", "0", *TINY, "--set", "lr=1e30")
     ckpt = out / "checkpoints" / "last.pt"
-    assert "at step 2 (epoch 1, batch 2)" in last_line and f"checkpoint {ckpt} is kept" in last_line
+    refused(_run(cmd), "train", "non-finite loss", "at step 2 (epoch 1, batch 2)", f"checkpoint {ckpt} is kept")
     state = load_checkpoint(ckpt)
     assert state["step"] == 1
     assert all(bool(torch.isfinite(v).all()) for v in state["model"].values())
 
 
 def test_non_finite_policy_is_a_clear_error(tiny_data, cache_dir, tmp_path):
-    """NaN weights reach torch's Normal (which raises ValueError): still the non-finite TrainError."""
+    """NaN weights reach torch's Normal (which raises ValueError): still the non-finite TrainError.
+
+    The PPO refinement of the first update already meets them: nothing is saved.
+    """
     from ramvo.configs import get_config
     from ramvo.errors import TrainError
     from ramvo.train.trainer import TrainOptions, train
@@ -259,11 +254,9 @@ def test_non_finite_policy_is_a_clear_error(tiny_data, cache_dir, tmp_path):
     cfg = get_config("ppo-256", tiny_overrides(lr=1e30))
     opts = TrainOptions(data=tiny_data, split="synthetic", out=tmp_path / "run", cache_dir=cache_dir,
                         progress=False, device="cpu", epochs=1, checkpoint_seconds=0)
-    with pytest.raises(TrainError, match=r"non-finite .* at step \d+ \(epoch 1, batch \d+\)"):
+    with pytest.raises(TrainError, match=r"non-finite PPO .* at step 1 \(epoch 1, batch 1\); no checkpoint was"):
         train(cfg, opts)
-    last = tmp_path / "run" / "checkpoints" / "last.pt"
-    if last.exists():  # only finite weights are ever saved
-        assert all(bool(torch.isfinite(v).all()) for v in load_checkpoint(last)["model"].values())
+    assert not list((tmp_path / "run").rglob("*.pt"))
 
 
 # ---------------------------------------------------------------- disk full
@@ -329,8 +322,8 @@ def test_killed_synth_leaves_no_half_file(tmp_path):
 
     out = tmp_path / "synth"
     image_dir = out / "sequences" / "00" / "image_0"
-    proc = _start(_cmd("synth", "--out", out, "--sequences", "00", "--frames", "40", "--workers", "1",
-                       "--no-progress"))
+    proc = _start(cli_argv("synth", "--out", out, "--sequences", "00", "--frames", "40", "--workers", "1",
+                           "--no-progress"))
     pngs = lambda: len(list(image_dir.glob("*.png"))) if image_dir.is_dir() else 0  # noqa: E731
     finished_early = not _wait_for(lambda: pngs() >= 3, proc, what="the first frames")
     _kill(proc)
@@ -354,7 +347,7 @@ def test_killed_prepare_leaves_no_half_cache(tiny_data, tmp_path):
 
     cache = tmp_path / "cache"
     base = dataset_cache_dir(tiny_data, cache)
-    cmd = _cmd("prepare", "--data", tiny_data, "--cache", cache, "--workers", "1", "--no-progress")
+    cmd = cli_argv("prepare", "--data", tiny_data, "--cache", cache, "--workers", "1", "--no-progress")
     proc = _start(cmd)
     _wait_for(lambda: (base / ".01.partial").exists() or (base / "01").exists(), proc, what="sequence 01")
     _kill(proc)

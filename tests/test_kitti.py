@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from conftest import (
+    KITTI,
+    KITTI_POSES,
+    make_kitti,
+    needs_kitti,
+    needs_poses,
+    refused,
+    run_cli,
+    synthetic_poses,
+    truncate,
+)
 
 from ramvo.data.kitti import (
     DEFAULT_RATE_HZ,
@@ -18,82 +26,7 @@ from ramvo.data.kitti import (
     read_sequence,
 )
 from ramvo.errors import DataError
-from ramvo.geometry import vector_to_pose
 from ramvo.trajectory import write_kitti
-
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-KITTI = SHARED / "data" / "kitti"
-needs_kitti = pytest.mark.skipif(not (KITTI / "sequences").is_dir(), reason="shared KITTI subset not available")
-
-P0_LINE = (
-    "P0: 7.188560e+02 0 6.071928e+02 0 0 7.188560e+02 1.852157e+02 0 0 0 1 0\n"
-    "P1: 7.188560e+02 0 6.071928e+02 -3.861448e+02 0 7.188560e+02 1.852157e+02 0 0 0 1 0\n"
-)
-
-
-def synthetic_poses(n: int, seed: int = 0) -> np.ndarray:
-    """A smooth forward drive with small rotations: ``[n, 4, 4]``."""
-    rng = np.random.default_rng(seed)
-    steps = np.zeros((n - 1, 6))
-    steps[:, :3] = rng.normal(0, 0.01, (n - 1, 3))
-    steps[:, 3:] = rng.normal(0, 0.05, (n - 1, 3)) + [0.0, 0.0, 1.0]
-    poses = [np.eye(4)]
-    for T in vector_to_pose(steps):
-        poses.append(poses[-1] @ T)
-    return np.stack(poses)
-
-
-def make_kitti(
-    root: Path,
-    name: str = "00",
-    n: int = 6,
-    size: tuple[int, int] = (124, 38),
-    ext: str = ".png",
-    poses: bool = True,
-    times: bool = True,
-    calib: bool = True,
-    seed: int = 0,
-) -> Path:
-    """Write a small sequence in the KITTI layout under ``root``; return ``root``."""
-    seq = root / "sequences" / name
-    (seq / "image_0").mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    w, h = size
-    for i in range(n):
-        img = cv2.GaussianBlur(rng.integers(0, 256, (h, w), dtype=np.uint8), (5, 5), 0)
-        assert cv2.imwrite(str(seq / "image_0" / f"{i:06d}{ext}"), img)
-    if calib:
-        (seq / "calib.txt").write_text(P0_LINE)
-    if times:
-        (seq / "times.txt").write_text("".join(f"{i / 10:.6e}\n" for i in range(n)))
-    if poses:
-        (root / "poses").mkdir(exist_ok=True)
-        write_kitti(root / "poses" / f"{name}.txt", synthetic_poses(n, seed))
-    return root
-
-
-def truncate(path: Path, keep: int = 60) -> None:
-    """Cut an image file to its first ``keep`` bytes (a truncated download)."""
-    path.write_bytes(path.read_bytes()[:keep])
-
-
-def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    full_env = dict(os.environ)
-    full_env.update(env or {})
-    return subprocess.run(
-        [sys.executable, "-m", "ramvo", *args], capture_output=True, text=True, timeout=120, env=full_env
-    )
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess[str], *needles: str) -> str:
-    assert proc.returncode == 1, proc.stderr
-    assert "Traceback" not in proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, proc.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
 
 # ---------------------------------------------------------------- real data
 
@@ -111,12 +44,13 @@ def test_real_subset_sequences() -> None:
 
 
 @needs_kitti
+@needs_poses
 def test_real_subset_poses_are_the_head_of_the_full_ground_truth() -> None:
     from ramvo.trajectory import read_kitti
 
     for name in ("00", "02", "05", "07"):
         seq = read_sequence(KITTI, name)
-        full = read_kitti(SHARED / "data" / "kitti-poses" / f"{name}.txt")
+        full = read_kitti(KITTI_POSES / f"{name}.txt")
         np.testing.assert_array_equal(seq.poses, full[: len(seq)])
 
 
@@ -257,19 +191,19 @@ def test_read_image_folder_refuses_broken_links_and_ambiguous_order(tmp_path: Pa
 
 def test_cli_missing_root(tmp_path: Path) -> None:
     proc = run_cli("prepare", "--data", str(tmp_path / "nope"), "--cache", str(tmp_path / "c"))
-    assert_one_line_error(proc, "ramvo prepare: error:", "does not exist")
+    refused(proc, "prepare", "does not exist")
 
 
 def test_cli_no_sequences_folder(tmp_path: Path) -> None:
     proc = run_cli("prepare", "--data", str(tmp_path), "--cache", str(tmp_path / "c"))
-    assert_one_line_error(proc, "no 'sequences' folder", "sequences/XX/image_0")
+    refused(proc, "prepare", "no 'sequences' folder", "sequences/XX/image_0")
 
 
 def test_cli_unknown_sequence(tmp_path: Path) -> None:
     make_kitti(tmp_path / "d", "00")
     make_kitti(tmp_path / "d", "01")
     proc = run_cli("prepare", "--data", str(tmp_path / "d"), "--sequences", "00", "09", "--cache", str(tmp_path / "c"))
-    assert_one_line_error(proc, "09", "available: 00, 01")
+    refused(proc, "prepare", "09", "available: 00, 01")
 
 
 def test_cli_reader_errors(tmp_path: Path) -> None:
@@ -286,7 +220,7 @@ def test_cli_reader_errors(tmp_path: Path) -> None:
     cases["empty"] = ("holds no frames",)
     for case, needles in cases.items():
         proc = run_cli("prepare", "--data", str(tmp_path / case), "--cache", str(tmp_path / "c"), "--workers", "1")
-        assert_one_line_error(proc, *needles)
+        refused(proc, "prepare", *needles)
 
 
 def test_cli_corrupt_frame(tmp_path: Path) -> None:
@@ -294,4 +228,4 @@ def test_cli_corrupt_frame(tmp_path: Path) -> None:
     bad = tmp_path / "d/sequences/00/image_0/000003.png"
     truncate(bad)
     proc = run_cli("prepare", "--data", str(tmp_path / "d"), "--cache", str(tmp_path / "c"), "--no-progress")
-    assert_one_line_error(proc, f"cannot decode frame {bad}", "corrupt, truncated")
+    refused(proc, "prepare", f"cannot decode frame {bad}", "corrupt, truncated")

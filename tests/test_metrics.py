@@ -5,10 +5,10 @@ from __future__ import annotations
 import copy
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import KITTI_POSES, PREDICTIONS, needs_predictions
 from scipy.spatial.transform import Rotation
 
 from ramvo.errors import MetricsError
@@ -24,11 +24,6 @@ from ramvo.metrics import (
     umeyama,
 )
 from ramvo.trajectory import read_kitti
-
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-GT_DIR = SHARED / "data" / "kitti-poses"
-PRED_DIR = SHARED / "data" / "ramvo-authors-predictions"
-needs_shared = pytest.mark.skipif(not PRED_DIR.is_dir(), reason="shared KITTI data not available")
 
 
 def straight_line(n_frames: int, step: float = 1.0, scale: float = 1.0) -> np.ndarray:
@@ -131,9 +126,9 @@ def test_just_over_100_m_has_a_segment() -> None:
     assert res.n_segments == 1 and res.per_length[0].n_segments == 1
 
 
-@needs_shared
+@needs_predictions
 def test_first_160_frames_of_07() -> None:
-    gt = read_kitti(GT_DIR / "07.txt")[:160]
+    gt = read_kitti(KITTI_POSES / "07.txt")[:160]
     res = evaluate(gt, gt)
     assert res.kitti.n_segments == 0 and res.kitti.t_rel is None
     assert "trajectory is only 90.6 m long" in res.note
@@ -180,10 +175,10 @@ def test_matches_plain_devkit_loop_on_random_walk() -> None:
     assert res.r_rel == pytest.approx(r, rel=1e-10)
 
 
-@needs_shared
+@needs_predictions
 def test_matches_plain_devkit_loop_on_sequence_04() -> None:
-    pred = read_kitti(PRED_DIR / "04_ppo_1024.txt")
-    gt = read_kitti(GT_DIR / "04.txt")[: len(pred)]
+    pred = read_kitti(PREDICTIONS / "04_ppo_1024.txt")
+    gt = read_kitti(KITTI_POSES / "04.txt")[: len(pred)]
     t, r, n = _devkit_loop(gt, pred)
     res = kitti_odometry_error(gt, pred)
     assert res.n_segments == n
@@ -285,14 +280,14 @@ def test_summarize_skips_undefined() -> None:
 EVO_CASES = ["04_ppo_256", "06_reinforce", "09_ppo_1024", "00_ppo_1024"]
 
 
-@needs_shared
+@needs_predictions
 @pytest.mark.parametrize("name", EVO_CASES)
 def test_ate_rpe_equal_evo(name: str) -> None:
     evo_metrics = pytest.importorskip("evo.core.metrics")
     from evo.core.trajectory import PosePath3D
 
-    pred = read_kitti(PRED_DIR / f"{name}.txt")
-    gt_full = read_kitti(GT_DIR / f"{name[:2]}.txt")
+    pred = read_kitti(PREDICTIONS / f"{name}.txt")
+    gt_full = read_kitti(KITTI_POSES / f"{name[:2]}.txt")
     res = evaluate(gt_full, pred, align="se3", truncate=True)
     gt = gt_full[: len(pred)]
     ref = PosePath3D(poses_se3=list(gt))

@@ -15,8 +15,6 @@ from ramvo.model.factory import build_model
 from ramvo.model.glimpse import GlimpseSensor, location_to_pixels, pixels_to_location
 from ramvo.model.ramvo import RamVO
 
-torch.set_num_threads(2)
-
 
 def small(name: str = "glimpses-4", *overrides: str):
     """A preset shrunk to a tiny image and core, for fast tests."""

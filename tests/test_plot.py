@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import tiny_overrides
+from conftest import refused, run_main, tiny_overrides
 from PIL import Image
 
-from ramvo.cli import main
 from ramvo.configs import get_config
 from ramvo.errors import PlotError
 from ramvo.plots.training import plot_training, read_history
@@ -25,11 +24,6 @@ def _train(name: str, data: Path, cache: Path, out: Path, **extra: object) -> Pa
     return out
 
 
-@pytest.fixture(scope="module")
-def run_dir(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _train("ppo-256", tiny_data, cache_dir, tmp_path_factory.mktemp("plot-run") / "run")
-
-
 def _png(path: Path) -> tuple[int, int]:
     with Image.open(path) as im:
         assert im.format == "PNG"
@@ -37,21 +31,17 @@ def _png(path: Path) -> tuple[int, int]:
 
 
 def _ok(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    rc = main(["plot", *argv])
-    out, err = capsys.readouterr()
-    assert rc == 0, err
-    return out
+    proc = run_main(capsys, "plot", *argv)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
 
 
 def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    rc = main(["plot", *argv])
-    err = capsys.readouterr().err.strip()
-    assert rc == 1 and "\n" not in err and err.startswith("ramvo plot: error: "), err
-    return err
+    return refused(run_main(capsys, "plot", *argv), "plot")
 
 
-def test_glimpses_png_and_gif(run_dir, tiny_data, tmp_path, capsys):
-    ckpt = run_dir / "checkpoints" / "best.pt"
+def test_glimpses_png_and_gif(tiny_run, tiny_data, tmp_path, capsys):
+    ckpt = tiny_run / "checkpoints" / "best.pt"
     images = tiny_data / "sequences" / "02"  # a KITTI sequence folder: its image_0 is used
     out = _ok(["glimpses", "--checkpoint", str(ckpt), "--images", str(images), "--frame", "3",
                "--out", str(tmp_path / "g.png"), "--gif", str(tmp_path / "g.gif"), "--frames", "4"], capsys)
@@ -67,8 +57,8 @@ def test_glimpses_png_and_gif(run_dir, tiny_data, tmp_path, capsys):
         assert gif.n_frames == 2
 
 
-def test_heatmap(run_dir, tiny_data, tmp_path, capsys):
-    _ok(["heatmap", "--checkpoint", str(run_dir / "checkpoints" / "best.pt"),
+def test_heatmap(tiny_run, tiny_data, tmp_path, capsys):
+    _ok(["heatmap", "--checkpoint", str(tiny_run / "checkpoints" / "best.pt"),
          "--images", str(tiny_data / "sequences" / "02"), "--out", str(tmp_path / "h.png")], capsys)
     w, h = _png(tmp_path / "h.png")
     assert w > h > 100
@@ -87,8 +77,8 @@ def test_trajectories(tiny_data, tmp_path, capsys):
     _png(tmp_path / "t.png")
 
 
-def test_training_curves(run_dir, tmp_path, capsys):
-    _ok(["training", "--run", str(run_dir), "--out", str(tmp_path / "c.png")], capsys)
+def test_training_curves(tiny_run, tmp_path, capsys):
+    _ok(["training", "--run", str(tiny_run), "--out", str(tmp_path / "c.png")], capsys)
     w, h = _png(tmp_path / "c.png")
     assert w > h > 300
 
@@ -126,8 +116,8 @@ def test_plot_training_with_curriculum_and_long_sequences(tmp_path):
         plot_training([], tmp_path / "x.png")
 
 
-def test_errors_are_one_line(run_dir, tiny_data, tmp_path, capsys):
-    ckpt = str(run_dir / "checkpoints" / "best.pt")
+def test_errors_are_one_line(tiny_run, tiny_data, tmp_path, capsys):
+    ckpt = str(tiny_run / "checkpoints" / "best.pt")
     images = str(tiny_data / "sequences" / "02")
     png = str(tmp_path / "x.png")
     assert "does not exist" in _error(["glimpses", "--checkpoint", str(tmp_path / "no.pt"), "--images", images,

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import KITTI, needs_kitti
 
 from ramvo.data.preprocess import (
     ImageStats,
@@ -17,8 +18,7 @@ from ramvo.data.preprocess import (
 )
 from ramvo.errors import DataError
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-FRAME = SHARED / "data" / "kitti" / "sequences" / "00" / "image_0" / "000000.webp"
+FRAME = KITTI / "sequences" / "00" / "image_0" / "000000.webp"
 
 
 def _texture(h: int, w: int, seed: int = 0) -> np.ndarray:
@@ -68,7 +68,7 @@ def test_preprocess_is_area_resize_then_clahe() -> None:
     np.testing.assert_array_equal(plain, resized)
 
 
-@pytest.mark.skipif(not FRAME.exists(), reason="shared KITTI subset not available")
+@needs_kitti
 def test_real_frame() -> None:
     gray = load_gray(FRAME)
     assert gray.shape == (376, 1241) and gray.dtype == np.uint8

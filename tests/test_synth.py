@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from conftest import KITTI, KITTI_POSES, needs_kitti, needs_poses, refused, run_cli
 
 from ramvo.errors import RamvoError, SynthError, TrajectoryError
 from ramvo.geometry import invert
@@ -26,9 +25,7 @@ from ramvo.synth.textures import make_textures
 from ramvo.synth.world import CLEARANCE, WorldBuilder, path_clearance
 from ramvo.trajectory import read_kitti, write_kitti
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-KITTI_POSES = SHARED / "data" / "kitti-poses"
-KITTI_IMAGES = SHARED / "data" / "kitti" / "sequences" / "00" / "image_0"
+KITTI_IMAGES = KITTI / "sequences" / "00" / "image_0"
 K = KITTI_CAMERA.K
 
 
@@ -149,7 +146,7 @@ def test_objects_keep_clear_of_the_path(plan) -> None:
     _assert_clear(plan, CLEARANCE - 0.01)  # the world resamples the path every 2.5 m
 
 
-@pytest.mark.skipif(not (KITTI_POSES / "07.txt").is_file(), reason="shared KITTI poses not available")
+@needs_poses
 def test_follow_kitti_poses(tmp_path: Path) -> None:
     src = read_kitti(KITTI_POSES / "07.txt")
     synthesize(tmp_path, ["07"], 3, poses_file=KITTI_POSES / "07.txt")
@@ -278,7 +275,7 @@ def test_projection_check_fails_on_a_wrong_projection(camera: Camera) -> None:
 # ------------------------------------------------------------------ realism
 
 
-@pytest.mark.skipif(not KITTI_IMAGES.is_dir(), reason="shared KITTI images not available")
+@needs_kitti
 def test_contrast_and_texture_near_kitti(plan, renderer) -> None:
     kitti = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(KITTI_IMAGES.glob("*.webp"))[::60]]
     synth = [renderer.render(plan.poses[k], plan.exposure[k], tuple(plan.noise_offsets[k]))[0] for k in range(0, 90, 18)]
@@ -347,12 +344,8 @@ def test_errors_are_ramvo_errors() -> None:
 # ------------------------------------------------------------------ command line
 
 
-def _ramvo(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ramvo", *args], capture_output=True, text=True, timeout=120)
-
-
 def test_cli_writes_dataset(tmp_path: Path) -> None:
-    r = _ramvo("synth", "--out", str(tmp_path), "--sequences", "01", "--frames", "2", "--workers", "1", "--no-progress")
+    r = run_cli("synth", "--out", tmp_path, "--sequences", "01", "--frames", "2", "--workers", "1", "--no-progress")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "sequences" / "01" / "image_0" / "000001.png").is_file()
     assert "frames/s" in r.stdout
@@ -367,7 +360,5 @@ def test_cli_writes_dataset(tmp_path: Path) -> None:
     ],
 )
 def test_cli_errors_are_one_line(tmp_path: Path, args: list[str], match: str) -> None:
-    r = _ramvo("synth", "--out", str(tmp_path / "o"), "--no-progress", *args)
-    assert r.returncode == 1
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("ramvo synth: error:") and match in lines[0], r.stderr
+    r = run_cli("synth", "--out", str(tmp_path / "o"), "--no-progress", *args)
+    refused(r, "synth", match)

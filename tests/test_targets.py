@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import KITTI_POSES, needs_poses
 
 from ramvo.data.targets import TargetStats, integrate_targets, relative_targets
 from ramvo.errors import DataError
 from ramvo.geometry import invert, vector_to_pose
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-GT00 = SHARED / "data" / "kitti-poses" / "00.txt"
-needs_gt = pytest.mark.skipif(not GT00.exists(), reason="shared KITTI ground truth not available")
+GT00 = KITTI_POSES / "00.txt"
 
 
 def _nearest_rotations(poses: np.ndarray) -> np.ndarray:
@@ -24,7 +21,7 @@ def _nearest_rotations(poses: np.ndarray) -> np.ndarray:
     return out
 
 
-@needs_gt
+@needs_poses
 def test_ground_truth_round_trip() -> None:
     from ramvo.trajectory import read_kitti
 
@@ -42,7 +39,7 @@ def test_ground_truth_round_trip() -> None:
     np.testing.assert_allclose(integrate_targets(vectors), invert(gt[0]) @ gt, rtol=0, atol=1e-4)
 
 
-@needs_gt
+@needs_poses
 def test_targets_are_small_forward_motions() -> None:
     from ramvo.trajectory import read_kitti
 

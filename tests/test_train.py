@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import tiny_overrides
+from conftest import code_checkpoint, copy_run, tiny_overrides
 
 from ramvo.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from ramvo.configs import RamvoConfig, get_config
@@ -77,57 +77,46 @@ def test_resume_is_bit_identical(tiny_data, cache_dir, tmp_path, rl):
         assert len(ma) == len(mb) == 1 and torch.equal(ma[0]["states"], mb[0]["states"])
 
 
-def test_checkpoint_is_complete(tiny_data, cache_dir, tmp_path):
-    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
-    state = load_checkpoint(res.last_checkpoint)
+def test_checkpoint_is_complete(tiny_run):
+    state = load_checkpoint(tiny_run / "checkpoints" / "last.pt")
     for key in ("model", "opt_sup", "opt_rl", "ppo_memory", "config", "image_stats", "target_stats", "epoch",
                 "batch", "step", "rng", "preprocess", "format_version"):
         assert key in state, key
     assert state["format_version"] == FORMAT_VERSION
-    assert (tmp_path / "run" / "history.jsonl").read_text().count("\n") == 1
-    assert res.best_checkpoint.exists()
-    assert not list((tmp_path / "run" / "checkpoints").glob("*.tmp"))
+    assert (tiny_run / "history.jsonl").read_text().count("\n") == 1
+    assert (tiny_run / "checkpoints" / "best.pt").exists()
+    assert not list((tiny_run / "checkpoints").glob("*.tmp"))
 
 
-def test_existing_run_needs_resume_and_same_config(tiny_data, cache_dir, tmp_path):
+def test_existing_run_needs_resume_and_same_config(tiny_data, cache_dir, tiny_run, tmp_path):
     cfg = _cfg()
-    train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
+    copy_run(tiny_run, tmp_path / "run")
     with pytest.raises(TrainError, match="--resume"):
         train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
     with pytest.raises(TrainError, match="another config"):
         train(cfg.replace(lr=0.5), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
 
 
-def test_resume_a_run_saved_before_a_field_existed(tiny_data, cache_dir, tmp_path):
+def test_resume_a_run_saved_before_a_field_existed(tiny_data, cache_dir, tiny_run, tmp_path):
     """A field added later takes its default: older runs resume, and keep their names."""
     cfg = _cfg()
-    res = train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
-    state = torch.load(res.last_checkpoint, weights_only=True)
+    last = copy_run(tiny_run, tmp_path / "run") / "checkpoints" / "last.pt"
+    state = torch.load(last, weights_only=True)
     assert state["config"]["precision"] == RamvoConfig().precision
     del state["config"]["precision"]  # as written by a version without the field
-    torch.save(state, res.last_checkpoint)
+    torch.save(state, last)
     assert RamvoConfig.from_dict(state["config"]).config_hash() == cfg.config_hash()
     resumed = train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
     assert load_checkpoint(resumed.last_checkpoint)["epoch"] == 2
     state["config"]["depth"] = 3  # a field this version does not know
-    torch.save(state, res.last_checkpoint)
+    torch.save(state, last)
     with pytest.raises(TrainError, match="not valid here"):
         train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=3, resume=True))
 
 
-class _Exploit:
-    def __init__(self, marker: str) -> None:
-        self.marker = marker
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
-
-
 def test_checkpoint_with_pickled_code_is_refused_not_run(tmp_path):
     marker = tmp_path / "pwned"
-    evil = tmp_path / "evil.pt"
-    torch.save({"kind": "ramvo-checkpoint", "format_version": 1, "payload": _Exploit(str(marker))}, evil)
-    assert not marker.exists()
+    evil = code_checkpoint(tmp_path / "evil.pt", marker)
     with pytest.raises(CheckpointError, match="could run code"):
         load_checkpoint(evil)
     assert not marker.exists()
@@ -149,11 +138,10 @@ def test_bad_checkpoints_are_refused(tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
 
 
-def test_mismatched_weights_are_refused(tiny_data, cache_dir, tmp_path):
+def test_mismatched_weights_are_refused(tiny_run, tmp_path):
     from ramvo.predict import Odometry
 
-    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
-    state = load_checkpoint(res.last_checkpoint)
+    state = load_checkpoint(tiny_run / "checkpoints" / "last.pt")
     state["config"]["hidden"] = 48
     bad = tmp_path / "bad.pt"
     torch.save(state, bad)
@@ -161,12 +149,11 @@ def test_mismatched_weights_are_refused(tiny_data, cache_dir, tmp_path):
         Odometry.from_checkpoint(bad)
 
 
-def test_predict_gives_one_pose_per_frame_starting_at_identity(tiny_data, cache_dir, tmp_path):
+def test_predict_gives_one_pose_per_frame_starting_at_identity(tiny_data, tiny_run):
     from ramvo.data.kitti import read_sequence
     from ramvo.predict import Odometry
 
-    res = train(_cfg(), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=1))
-    vo = Odometry.from_checkpoint(res.best_checkpoint)
+    vo = Odometry.from_checkpoint(tiny_run / "checkpoints" / "best.pt")
     frames = read_sequence(tiny_data, "02").frames
     pred = vo.predict(frames, batch_size=3)
     assert pred.poses.shape == (len(frames), 4, 4)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import KITTI_POSES, PREDICTIONS, needs_predictions
 from scipy.spatial.transform import Rotation
 
 from ramvo.errors import TrajectoryError
@@ -20,10 +21,6 @@ from ramvo.trajectory import (
     write_kitti,
     write_tum,
 )
-
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-PREDICTIONS = SHARED / "data" / "ramvo-authors-predictions"
-KITTI_POSES = SHARED / "data" / "kitti-poses"
 
 IDENTITY_LINE = "1 0 0 0 0 1 0 0 0 0 1 0\n"
 
@@ -205,7 +202,7 @@ def test_missing_path_folder_and_binary(tmp_path: Path) -> None:
 # ---------------------------------------------------------------- shared data
 
 
-@pytest.mark.skipif(not PREDICTIONS.is_dir(), reason="shared predictions not available")
+@needs_predictions
 def test_reads_all_authors_predictions_and_gt() -> None:
     for f in sorted(PREDICTIONS.glob("*.txt")) + sorted(KITTI_POSES.glob("*.txt")):
         T = read_kitti(f)
