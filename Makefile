@@ -25,13 +25,8 @@ $(STAMP): pyproject.toml constraints.txt | $(PY)
 	@touch $(STAMP)
 
 # pytest's exit status 5 means "no test collected": reported, not treated as a failure.
-# The interrupt tests compare trainings bit for bit and run in a pytest process of their own:
-# after other tests ran in the same process, an in-process training can differ from a fresh
-# one in the last float digits.
-PYTEST = $(PY) -m pytest -q
 test: $(STAMP)
-	@$(PYTEST) --ignore=tests/test_interrupt.py || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
-	@$(PYTEST) tests/test_interrupt.py
+	@$(PY) -m pytest -q || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
 
 demo: $(STAMP)
 	$(VENV)/bin/ramvo demo --out demo-out
