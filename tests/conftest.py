@@ -235,25 +235,17 @@ def code_checkpoint(path: Path, marker: Path, state: dict | None = None) -> Path
 # ---------------------------------------------------------------- torch's global settings
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "threads(n): run the test with n torch intra-op threads")
-
-
 @pytest.fixture(autouse=True)
-def _torch_settings(request: pytest.FixtureRequest):
-    """Restore torch's thread count and deterministic-algorithms flag after each test;
-    ``@pytest.mark.threads(n)`` runs a test with ``n`` threads.
+def _torch_settings():
+    """Restore torch's thread count and deterministic-algorithms flag after each test.
 
-    Both settings are process-wide and change results in the last float digits: a
-    test that sets them (``ramvo bench``, a deterministic training) must not change
-    the trainings of the tests that follow, nor their match with a fresh process.
+    Both are process-wide and change results in the last float digits: a test that
+    sets them (``ramvo bench``, a deterministic training) must not change the
+    trainings of the tests that follow, nor their match with a fresh process.
     """
     import torch
 
     threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    marker = request.node.get_closest_marker("threads")
-    if marker is not None:
-        torch.set_num_threads(marker.args[0])
     yield
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)

@@ -32,8 +32,6 @@ from ramvo.model.deepvo import (
 )
 from ramvo.train.losses import gaussian_nll
 
-pytestmark = pytest.mark.threads(2)
-
 
 def deepvo_config(**changes) -> RamvoConfig:
     """A DeepVO config (small by default: 320 x 96, 32 LSTM units)."""

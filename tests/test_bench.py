@@ -30,8 +30,6 @@ from ramvo.device import cpu_info
 from ramvo.errors import BenchError, ConfigError
 from ramvo.model.ramvo import RamVO
 
-pytestmark = pytest.mark.threads(2)
-
 TINY = ("height=64", "width=160", "hidden=16", "glimpses=3")
 """Overrides that make any preset quick to build, run and train."""
 QUICK = dict(threads=1, overrides=TINY, warmup=1, latency_runs=3, latency_seconds=0.0,

@@ -26,9 +26,6 @@ from ramvo.export import (  # noqa: E402 - after the importorskip
     max_abs_diff,
 )
 
-pytestmark = pytest.mark.threads(2)
-
-
 
 def small(name: str = "ppo-256", *extra: str):
     """A learned-policy config small enough to export in a second."""
