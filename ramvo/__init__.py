@@ -35,7 +35,6 @@ _EXPORTS: dict[str, str] = {
     "RamvoConfig": "ramvo.configs",
     "get_config": "ramvo.configs",
     "RamVO": "ramvo.model.ramvo",
-    "train": "ramvo.train.trainer",
     "Odometry": "ramvo.predict",
 }
 

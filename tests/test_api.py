@@ -17,17 +17,21 @@ def test_version_dir_and_unknown_names():
         ramvo.Ramvo  # noqa: B018 - the attribute access is the test
 
 
-SHADOWED = pytest.mark.xfail(strict=True, reason="once imported, the subpackage ramvo.train is the attribute "
-                                                 "ramvo.train and the lazy export of the function is not reached")
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=SHADOWED) if n == "train" else n
-                                  for n in ramvo.__all__ if n != "__version__"])
+@pytest.mark.parametrize("name", [n for n in ramvo.__all__ if n != "__version__"])
 def test_every_public_name_resolves(name: str):
     """Each name is the function or class of that name, also once its module is loaded (as after any use)."""
     importlib.import_module(ramvo._EXPORTS[name])
     obj = getattr(ramvo, name)
     assert callable(obj) and obj.__name__ == name, (name, obj)
+
+
+def test_training_api_is_the_train_package():
+    """``ramvo.train`` is the training package (a subpackage cannot also be a function of
+    ``ramvo``): its ``train`` and ``TrainOptions`` are the trainer's."""
+    from ramvo.train import TrainOptions, train
+    from ramvo.train.trainer import TrainOptions as Options, train as train_fn
+
+    assert train is train_fn and TrainOptions is Options and "train" not in ramvo.__all__
 
 
 def test_help_lists_every_command_without_importing_torch():
