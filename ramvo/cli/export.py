@@ -46,8 +46,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = vo.config
     export_onnx(vo.model, out, check=not args.no_check)
     size = out.stat().st_size / 1e6
-    # DeepVO looks at no glimpse
-    glimpses = cfg.glimpses * max(1, cfg.predict_rollouts) if cfg.model == "ramvo" else 0
+    # a whole-image model (DeepVO) looks at no glimpse
+    glimpses = 0 if vo.model.whole_image else cfg.glimpses * max(1, cfg.predict_rollouts)
     extra = ", log_var [B, 6]" if vo.has_uncertainty else ""
     print(f"{cfg.name}: wrote {out} ({size:.1f} MB): pair [B, 2, {cfg.height}, {cfg.width}] -> "
           f"pose [B, 6], locations [B, {glimpses}, 2]{extra}")

@@ -95,7 +95,7 @@ def _attention_model(checkpoint: str, device: str) -> Any:
     from ramvo.predict import Odometry
 
     vo = Odometry.from_checkpoint(checkpoint, device=device)
-    if vo.config.model != "ramvo":
+    if vo.model.whole_image:
         raise PlotError(f"checkpoint {checkpoint} is a {vo.config.model!r} model, which has no glimpses; "
                         "give a RAM-VO checkpoint")
     return vo
