@@ -364,11 +364,11 @@ PRESETS: dict[str, RamvoConfig] = {
                 std_min=0.01, std_max=0.1, rollouts=2, batch_size=16, lr=3e-4, rl_lr=3e-5,
                 rl_start_epoch=4, epochs=14, flip_augment=True, photometric_augment=0.1,
                 val_every=1, num_workers=0),
-        _preset("demo", "small and fast: 4 glimpses, H=256, half resolution, PPO after a "
-                "supervised warm-up (CPU demo on synthetic data)",
-                hidden=256, glimpses=4, height=180, width=600, rl="ppo", rl_start_epoch=20,
-                epochs=30, batch_size=16, lr=3e-4, rl_lr=1e-5, flip_augment=True, val_every=2,
-                num_workers=0),
+        _preset("demo", "small and fast: 4 glimpses placed by an anchored policy, H=256, quarter "
+                "resolution (300x90), PPO in the last epoch (CPU demo on synthetic data)",
+                hidden=256, glimpses=4, height=90, width=300, rl="ppo", first_location="policy",
+                anchored=True, std_init=0.03, std_max=0.1, rl_start_epoch=6, epochs=7, batch_size=8,
+                lr=5e-4, rl_lr=1e-5, flip_augment=True, val_every=7, num_workers=0),
     )
 }
 

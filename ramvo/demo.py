@@ -1,7 +1,7 @@
 """The end-to-end demo: synthetic data -> train -> predict -> evaluate -> plots.
 
 Runs on a CPU laptop with no download: it synthesizes a small KITTI-format
-dataset (two training sequences, one held-out test sequence), trains the
+dataset (four training sequences, one held-out test sequence), trains the
 ``demo`` config, predicts the held-out sequence, and compares it with the
 constant-motion baseline (the mean training step straight ahead).
 """
@@ -10,14 +10,20 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from .errors import ConfigError
 from .fileio import check_output_dir, read_json, write_json
 
 log = logging.getLogger(__name__)
+
+TRAIN_SEQUENCES = ("00", "01", "02", "03")
+"""The synthetic streets the demo trains on."""
+TEST_SEQUENCE = "04"
+"""The held-out street (the highest-numbered, so the ``synthetic`` split validates on it)."""
 
 
 @dataclass
@@ -35,13 +41,15 @@ def _fmt(v: float | None, digits: int = 2) -> str:
 
 def run_demo(
     out: str | Path,
-    frames: int = 300,
+    frames: int = 150,
     epochs: int | None = None,
     seed: int = 0,
     overrides: tuple[str, ...] = (),
     progress: bool = True,
 ) -> DemoResult:
     """Run the whole demo in ``out``; see the module docstring."""
+    import numpy as np
+
     from .baselines.constant import constant_motion, mean_step_length
     from .configs import get_config
     from .data.kitti import read_sequence
@@ -56,37 +64,42 @@ def run_demo(
     from .trajectory import write_kitti
 
     t0 = time.monotonic()
+    stamps = [("start", t0)]
     cfg = get_config("demo", list(overrides))  # a bad --set or --epochs fails before any work
     if epochs is not None and epochs < 1:
         raise ConfigError(f"--epochs {epochs} must be at least 1")
     out = check_output_dir(out, "demo folder")
     data = out / "data"
-    train_names, test_name = ["00", "01"], "02"
-    log.info("[1/4] synthesizing %d frames x 3 sequences in %s", frames, data)
+    train_names, test_name = list(TRAIN_SEQUENCES), TEST_SEQUENCE
+    log.info("[1/4] synthesizing %d frames x %d sequences in %s", frames, len(train_names) + 1, data)
     marker = {"seed": seed, "frames": frames, "sequences": train_names + [test_name]}
     if _synthesized(data, marker):
         log.info("      reusing the synthetic data already in %s", data)
     else:
         synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
         write_json(data / "demo-synth.json", marker)
+    stamps.append(("synthesis", time.monotonic()))
 
     run = out / f"run-{cfg.config_hash()}-{epochs or cfg.epochs}ep"
     log.info("[2/4] training config %r on sequences %s (%s)", cfg.name, " ".join(train_names), run)
     resume = (run / "checkpoints" / "last.pt").exists()
-    result = train(
-        cfg,
-        TrainOptions(data=data, split="synthetic", out=run, epochs=epochs, resume=resume,
-                     cache_dir=out / "cache", progress=progress, device="cpu"),
-    )
+    with _torch_threads(1):
+        result = train(
+            cfg,
+            TrainOptions(data=data, split="synthetic", out=run, epochs=epochs, resume=resume,
+                         cache_dir=out / "cache", progress=progress, device="cpu"),
+        )
+        stamps.append(("training", time.monotonic()))  # the caches of preprocessed frames included
 
-    # the final weights, not the best validated ones: the trainer validates on the
-    # held-out sequence, so choosing by it would make the figures validation figures
-    log.info("[3/4] predicting held-out sequence %s with the final weights", test_name)
-    vo = Odometry.from_checkpoint(result.last_checkpoint)
-    seq = read_sequence(data, test_name)
-    pred = vo.predict(seq.frames, batch_size=16, progress=progress, total=len(seq.frames))
+        # the final weights, not the best validated ones: the trainer validates on the
+        # held-out sequence, so choosing by it would make the figures validation figures
+        log.info("[3/4] predicting held-out sequence %s with the final weights", test_name)
+        vo = Odometry.from_checkpoint(result.last_checkpoint)
+        seq = read_sequence(data, test_name)
+        pred = vo.predict(seq.frames, batch_size=16, progress=progress, total=len(seq.frames))
     (out / "pred").mkdir(exist_ok=True)
     write_kitti(out / "pred" / f"{test_name}.txt", pred.poses)
+    stamps.append(("prediction", time.monotonic()))
 
     log.info("[4/4] evaluating against ground truth and constant motion")
     gt = seq.poses
@@ -103,16 +116,39 @@ def run_demo(
     plot_trajectories(gt, {"RAM-VO": pred.poses, "constant motion": const}, plots / "trajectory.png",
                       title=f"synthetic sequence {test_name} (held out)")
     if pred.locations is not None:
-        first = preprocess(load_gray(seq.frames[0]))
-        plot_glimpses(first, pred.locations[0], plots / "glimpses.png", patch=cfg.patch, scales=cfg.scales,
-                      title=f"{cfg.glimpses} glimpses on frame 0 of sequence {test_name}")
+        first = preprocess(load_gray(seq.frames[0]), vo.settings)  # as the model sees it
+        zoom = max(1, round(1000 / cfg.width))  # a small input is drawn enlarged
+        shown = np.kron(first, np.ones((zoom, zoom), dtype=first.dtype))
+        plot_glimpses(shown, pred.locations[0], plots / "glimpses.png", patch=cfg.patch * zoom,
+                      scales=cfg.scales, title=f"{cfg.glimpses} glimpses on frame 0 of sequence {test_name}")
         plot_heatmap(pred.locations, cfg.height, cfg.width, plots / "heatmap.png", background=first)
+    stamps.append(("evaluation and plots", time.monotonic()))
 
     beats = _beats(r_model, r_const)
+    phases = {name: round(t - before, 1) for (name, t), (_, before) in zip(stamps[1:], stamps)}
+    log.info("seconds: %s", ", ".join(f"{name} {s:.0f}" for name, s in phases.items()))
     summary = {"ramvo": r_model, "constant_motion": r_const, "beats_constant_motion": beats,
-               "config": cfg.to_dict(), "frames": frames, "seconds": time.monotonic() - t0}
+               "config": cfg.to_dict(), "frames": frames, "seconds": time.monotonic() - t0,
+               "phase_seconds": phases}
     write_json(out / "results.json", summary)
     return DemoResult(out, r_model, r_const, beats, time.monotonic() - t0)
+
+
+@contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    """Run torch on ``n`` threads, then restore the previous count.
+
+    On a CPU shared with other jobs, torch threads that wait on each other made the demo's
+    small training steps many times slower than a single thread.
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _synthesized(data: Path, marker: dict[str, Any]) -> bool:
@@ -131,11 +167,18 @@ def _synthesized(data: Path, marker: dict[str, Any]) -> bool:
     return True
 
 
+def _has_drift(model: dict[str, Any], const: dict[str, Any]) -> bool:
+    """Whether t_rel and r_rel are defined (the sequence is long enough for their segments)."""
+    return model.get("t_rel") is not None and const.get("t_rel") is not None
+
+
 def _beats(model: dict[str, Any], const: dict[str, Any]) -> bool:
-    """Better in translation and in rotation (t_rel and r_rel when defined, else RPE)."""
-    if model.get("t_rel") is not None and const.get("t_rel") is not None:
+    """Better in t_rel, r_rel and translation RPE; without t_rel and r_rel, in both RPEs."""
+    if model["rpe_trans"] >= const["rpe_trans"]:
+        return False
+    if _has_drift(model, const):
         return model["t_rel"] < const["t_rel"] and model["r_rel"] < const["r_rel"]
-    return model["rpe_trans"] < const["rpe_trans"] and model["rpe_rot"] < const["rpe_rot"]
+    return model["rpe_rot"] < const["rpe_rot"]
 
 
 def format_demo(res: DemoResult) -> str:
@@ -150,7 +193,8 @@ def format_demo(res: DemoResult) -> str:
             f"{_fmt(r.get('rpe_trans'), 3):>7} {_fmt(r.get('rpe_rot'), 3):>8}"
         )
     verdict = "beats" if res.beats_constant else "does NOT beat"
-    lines.append(f"RAM-VO {verdict} constant motion in translation and rotation "
+    metrics = "t_rel, r_rel and RPE m" if _has_drift(res.ramvo, res.constant) else "RPE m and RPE deg"
+    lines.append(f"RAM-VO {verdict} constant motion in {metrics} "
                  f"({res.seconds / 60:.1f} min; plots in {res.out / 'plots'})")
     return "\n".join(lines)
 

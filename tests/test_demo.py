@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from ramvo.cli import main
+from ramvo.demo import TEST_SEQUENCE, _beats
 
 
 def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
@@ -13,16 +14,35 @@ def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
     args = ["demo", "--out", str(out), "--frames", "12", "--epochs", "1",
             "--set", "batch_size=4", "--set", "num_workers=0", "--set", "val_every=1"]
     code = main(args)
-    assert code in (0, 1)  # 1: did not beat constant motion (one epoch on 11 pairs may not)
     text = capsys.readouterr().out
     assert "RAM-VO (demo config)" in text and "constant motion" in text
     res = json.loads((out / "results.json").read_text())
-    assert res["beats_constant_motion"] == (code == 0)
+    # one epoch on 11 pairs need not win, but the flag, the exit status and the verdict must agree;
+    # 12 frames are too short for t_rel's 100 m segments, so both RPEs decide
+    model, const = res["ramvo"], res["constant_motion"]
+    assert model["t_rel"] is None and const["t_rel"] is None
+    beats = model["rpe_trans"] < const["rpe_trans"] and model["rpe_rot"] < const["rpe_rot"]
+    assert res["beats_constant_motion"] == beats
+    assert code == (0 if beats else 1)
+    verdict = "RAM-VO beats constant motion" if beats else "RAM-VO does NOT beat constant motion"
+    assert verdict in text.splitlines()[-1]
     assert res["ramvo"]["n_poses"] == 12 and res["ramvo"]["rpe_trans"] > 0
     for name in ("trajectory.png", "glimpses.png", "heatmap.png"):
         assert (out / "plots" / name).stat().st_size > 0
-    assert (out / "pred" / "02.txt").read_text().count("\n") == 12
+    assert (out / "pred" / f"{TEST_SEQUENCE}.txt").read_text().count("\n") == 12
     # a second run reuses the data and the finished training
     stamp = (out / "data" / "poses" / "00.txt").stat().st_mtime_ns
     assert main(args) == code
     assert (out / "data" / "poses" / "00.txt").stat().st_mtime_ns == stamp
+
+
+def test_beating_constant_motion_needs_drift_and_translation_rpe() -> None:
+    const = {"t_rel": 100.0, "r_rel": 70.0, "rpe_trans": 0.35, "rpe_rot": 1.0}
+    better = {"t_rel": 80.0, "r_rel": 40.0, "rpe_trans": 0.30, "rpe_rot": 0.5}
+    assert _beats(better, const)
+    for key, worse in (("t_rel", 110.0), ("r_rel", 75.0), ("rpe_trans", 0.42)):
+        assert not _beats({**better, key: worse}, const), key
+    # without t_rel and r_rel (a sequence too short for their segments): both RPEs decide
+    short = {**const, "t_rel": None, "r_rel": None}
+    assert _beats({**better, "t_rel": None, "r_rel": None}, short)
+    assert not _beats({**better, "t_rel": None, "r_rel": None, "rpe_rot": 1.5}, short)

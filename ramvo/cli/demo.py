@@ -7,7 +7,7 @@ import argparse
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo-out", help="folder for data, run, predictions and plots")
-    p.add_argument("--frames", type=int, default=300, help="frames per synthetic sequence (default 300)")
+    p.add_argument("--frames", type=int, default=150, help="frames per synthetic sequence (default 150)")
     p.add_argument("--epochs", type=int, default=None, help="override the demo config's epochs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
