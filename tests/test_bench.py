@@ -113,7 +113,9 @@ def test_every_name_is_resolved_before_anything_is_measured():
 def test_counts_of_classical_and_a_network():
     assert counts("classical", None)["macs_per_pair"] is None
     row = counts("demo", get_config("demo"))
-    assert row["data_fraction"] == pytest.approx(2 * 0.0569, abs=1e-4)
+    cfg = get_config("demo")  # 4 glimpses of 3 x 32 x 32 on its 300 x 90 frames
+    assert row["data_fraction"] == pytest.approx(4 * 3 * 32 * 32 / (300 * 90)) == pytest.approx(0.4551, abs=1e-4)
+    assert (cfg.glimpses, cfg.height, cfg.width) == (4, 90, 300)
 
 
 # ---- timing harness ------------------------------------------------------------------
