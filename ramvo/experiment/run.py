@@ -28,7 +28,7 @@ from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
 from ..report import plural
-from ..train.trainer import TrainOptions, train
+from ..train.trainer import TrainOptions, budget_spent, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
 from .presets import ExperimentPreset, get_experiment
@@ -136,10 +136,7 @@ def _finished(cfg: RamvoConfig, last: Path) -> bool | None:
         return None
     try:
         state = load_checkpoint(last)
-        if int(state["epoch"]) >= cfg.epochs:
-            return True
-        spent = sum(float(r.get("cpu_seconds", 0.0)) for r in state.get("history", []))
-        return cfg.budget_cpu_s > 0 and spent >= cfg.budget_cpu_s
+        return int(state["epoch"]) >= cfg.epochs or budget_spent(cfg, list(state.get("history", [])))
     except (CheckpointError, KeyError, TypeError, ValueError) as exc:
         raise ExperimentError(
             f"cannot tell how far the run in {last.parent.parent} got ({exc}); "
@@ -290,7 +287,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         history = read_history(run.folder)
         run_log.append({"config": run.key, "seed": run.seed, "run": str(run.folder),
                         "config_hash": run.config.config_hash(), "status": status,
-                        "epochs": len(history), "cpu_seconds": sum(r.get("cpu_seconds", 0.0) for r in history)})
+                        "epochs": len(history), "cpu_seconds": cpu_seconds(history)})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
     for name in preset.baselines:
         log.info("baseline %s", name)

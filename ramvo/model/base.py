@@ -3,6 +3,7 @@ methods that :mod:`ramvo.model.cost`, ``ramvo bench`` and the experiments read."
 
 from __future__ import annotations
 
+from abc import ABCMeta, abstractmethod
 from typing import Any, Callable, ClassVar, NamedTuple, Sequence
 
 import torch
@@ -37,7 +38,7 @@ class RamvoOutput(NamedTuple):
     """``[B, A, 2]`` policy standard deviations."""
 
 
-class VOModel(nn.Module):
+class VOModel(nn.Module, metaclass=ABCMeta):
     """Base class of the models a config can name (``cfg.model``): RAM-VO and DeepVO.
 
     A subclass sets ``cfg``, implements :meth:`forward` and :meth:`infer` (the prediction
@@ -49,8 +50,9 @@ class VOModel(nn.Module):
     whole_image: ClassVar[bool] = True
     """Whether one prediction reads every pixel of the pair (a baseline), not a few glimpses."""
 
-    def infer(self, pair: torch.Tensor) -> RamvoOutput:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def infer(self, pair: torch.Tensor) -> RamvoOutput:
+        """The prediction every engine runs: ``pair [B, 2, H, W]`` -> pose ``[B, 6]`` and glimpses."""
 
     def supervised_parameters(self) -> list[nn.Parameter]:
         """Parameters trained by the pose loss (all of them, for a model without a policy)."""
@@ -69,19 +71,19 @@ class VOModel(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
     @classmethod
-    def param_counts(cls, cfg: RamvoConfig) -> dict[str, int]:  # pragma: no cover - abstract
+    @abstractmethod
+    def param_counts(cls, cfg: RamvoConfig) -> dict[str, int]:
         """``params`` (the paper's count) and ``params_total`` (every parameter) of ``cfg``."""
-        raise NotImplementedError
 
     @classmethod
-    def macs_per_pair(cls, cfg: RamvoConfig) -> int:  # pragma: no cover - abstract
+    @abstractmethod
+    def macs_per_pair(cls, cfg: RamvoConfig) -> int:
         """Multiply-accumulates of one batch-1 prediction of one pair."""
-        raise NotImplementedError
 
     @classmethod
-    def weight_bytes_per_pair(cls, cfg: RamvoConfig) -> int:  # pragma: no cover - abstract
+    @abstractmethod
+    def weight_bytes_per_pair(cls, cfg: RamvoConfig) -> int:
         """Bytes of weights one batch-1 prediction reads."""
-        raise NotImplementedError
 
     @classmethod
     def data_fraction(cls, cfg: RamvoConfig) -> float:

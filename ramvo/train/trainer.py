@@ -93,6 +93,17 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list)
 
 
+def cpu_seconds(history: list[dict[str, Any]]) -> float:
+    """CPU seconds spent in the training epochs of a run's history."""
+    return sum(float(r.get("cpu_seconds", 0.0)) for r in history)
+
+
+def budget_spent(cfg: RamvoConfig, history: list[dict[str, Any]], pending: float = 0.0) -> bool:
+    """Whether a run with this history has used the config's ``budget_cpu_s`` (with ``pending``
+    seconds of an epoch not yet in it); never without a budget."""
+    return cfg.budget_cpu_s > 0 and cpu_seconds(history) + pending >= cfg.budget_cpu_s
+
+
 def epoch_order(n: int, seed: int, epoch: int) -> Tensor:
     """The permutation of sample indices for ``epoch``: a pure function of (seed, epoch)."""
     g = torch.Generator().manual_seed(int(seed) * 100_003 + int(epoch))
@@ -439,15 +450,10 @@ class Trainer:
         return "val_loss", val.get("val_loss")
 
     # ------------------------------------------------------------------- main
-    def cpu_seconds(self) -> float:
-        """CPU seconds spent in the training epochs of the run so far (its history)."""
-        return sum(float(r.get("cpu_seconds", 0.0)) for r in self.history)
-
     def budget_spent(self, pending: float = 0.0) -> bool:
         """Whether the run has used its ``budget_cpu_s`` (with ``pending`` seconds of an epoch
         not yet in the history)."""
-        budget = self.cfg.budget_cpu_s
-        return budget > 0 and self.cpu_seconds() + pending >= budget
+        return budget_spent(self.cfg, self.history, pending)
 
     def run(self) -> TrainResult:
         self._prepare_run_dir()
