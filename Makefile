@@ -34,7 +34,7 @@ $(TEST_STAMP): $(STAMP)
 
 # pytest's exit status 5 means "no test collected": reported, not treated as a failure.
 test: $(TEST_STAMP)
-	@$(PY) -m pytest -q || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
+	@$(PY) -m pytest -q --durations=15 || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
 
 demo: $(STAMP)
 	$(VENV)/bin/ramvo demo --out demo-out

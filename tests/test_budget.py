@@ -11,6 +11,7 @@ from conftest import tiny_overrides
 from ramvo.configs import get_config
 from ramvo.errors import PlotError
 from ramvo.experiment import EXPERIMENTS, ExperimentOptions, run_experiment
+from ramvo.experiment.run import validation_references
 from ramvo.plots.compute import compute_curve, plot_compute
 from ramvo.train.trainer import TrainOptions, train
 
@@ -48,14 +49,18 @@ def test_no_budget_trains_every_epoch(tiny_data: Path, cache_dir: Path, tmp_path
 def test_budget_experiment_gives_each_model_the_same_cpu_budget(tiny_data: Path, cache_dir: Path,
                                                                 tmp_path: Path) -> None:
     preset = EXPERIMENTS["budget"]
-    assert preset.configs == ("ppo-256", "deepvo-small") and preset.compute_plot
+    assert preset.configs == ("anchored-256", "random-8", "center-1", "deepvo-small") and preset.compute_plot
     opts = ExperimentOptions(preset="budget", data=tiny_data, out=tmp_path / "exp", seeds=1,
                              overrides=(*tiny_overrides(), "budget_cpu_s=1e-6"), device="cpu",
                              cache_dir=cache_dir, progress=False, max_batches_per_epoch=1)
     res = run_experiment(opts)
     # the budget, not the 10000 epochs of the preset, ended each training after its first epoch
-    assert [r["epochs"] for r in res.runs] == [1, 1]
+    assert [r["epochs"] for r in res.runs] == [1, 1, 1, 1]
     assert all(r["cpu_seconds"] > 0 for r in res.runs)
     assert res.files["compute"].stat().st_size > 10_000
-    assert "RAM-VO (PPO 256)" in res.markdown and "CPU-min, 1 epochs" in res.markdown
+    # constant motion on the validation sequences: the reference line of the compute plot
+    refs = validation_references(res.preset, res.split, tmp_path / "exp", tiny_data, 1.0)
+    assert list(refs) == ["constant motion"] and refs["constant motion"]["val_rpe_trans"] > 0
+    assert "| constant motion |" in res.markdown
+    assert "RAM-VO: 8 learned glimpses (anchored-256)" in res.markdown and "CPU-min, 1 epochs" in res.markdown
     assert {r["status"] for r in run_experiment(opts).runs} == {"reused"}

@@ -44,7 +44,9 @@ class ExperimentPreset:
     overrides: tuple[str, ...] = ()
     """``key=value`` config overrides of this table, applied to every config before ``--set``."""
     compute_plot: bool = False
-    """Also draw validation error against training CPU time (``compute.png``)."""
+    """Also draw validation error against training CPU time (``compute.png``), with the baselines'
+    test figures as reference lines (the test sequence is the validation one on the shared subset
+    and on synthetic folders; on the paper split they are only a guide)."""
 
     def label(self, key: str) -> str:
         return self.labels.get(key, LABELS.get(key, key))
@@ -80,10 +82,10 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
             ("deepvo-small", "espvo-small"),
         ),
         ExperimentPreset(
-            "budget", f"RAM-VO against DeepVO (small) at equal training CPU time "
-            f"({BUDGET_CPU_S / 60:.0f} CPU-minutes each)",
-            ("ppo-256", "deepvo-small"),
-            labels={"ppo-256": "RAM-VO (PPO 256)"},
+            "budget", f"RAM-VO's glimpses against random and centred ones and against DeepVO (small) "
+            f"at equal training CPU time ({BUDGET_CPU_S / 60:.0f} CPU-minutes each)",
+            ("anchored-256", "random-8", "center-1", "deepvo-small"), ("constant",),
+            labels={"anchored-256": "RAM-VO: 8 learned glimpses (anchored-256)"},
             overrides=(f"budget_cpu_s={BUDGET_CPU_S}", "epochs=10000", "val_every=1"),
             compute_plot=True,
         ),

@@ -27,7 +27,7 @@ from ..metrics import sigma_coverage
 from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
-from ..report import plural
+from ..report import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
@@ -227,6 +227,26 @@ def _evaluate_baseline(name: str, folder: Path, data: Path, names: Sequence[str]
     return Evaluator(folder, key, gt).evaluate(names, predict)
 
 
+def validation_references(preset: ExperimentPreset, split: Any, out: Path, data: Path,
+                           step: float) -> dict[str, dict[str, float | None]]:
+    """Per baseline label: its mean ``val_*`` metrics over the split's validation sequences, the
+    ones the runs' histories were validated on (lines of the compute plot)."""
+    val = list(split.val)
+    if not val:
+        return {}
+    poses = {name: read_sequence(data, name).poses for name in val}
+    if any(p is None for p in poses.values()):
+        return {}
+    gt = {name: rebase(p) for name, p in poses.items()}
+    refs = {}
+    for name in preset.baselines:
+        results = _evaluate_baseline(name, out / "baselines" / name / "validation", data, val, gt, step)
+        refs[preset.label(name)] = {f"val_{k}": finite(np.mean([results[n][k] for n in val]))
+                                    if all(results[n].get(k) is not None for n in val) else None
+                                    for k in ("rpe_trans", "rpe_rot", "ate")}
+    return refs
+
+
 def _training_cost(preset: ExperimentPreset, run_log: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
     """Per config label: the mean over its runs of the epochs trained and the training CPU minutes."""
     out = {}
@@ -313,7 +333,8 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
     if preset.compute_plot:
         by_config = {preset.label(k): [r.folder for r in runs if r.key == k] for k in preset.configs}
-        files["compute"] = plot_compute(by_config, out / "compute.png", title=preset.title)
+        files["compute"] = plot_compute(by_config, out / "compute.png", title=preset.title,
+                                        references=validation_references(preset, split, out, data, step))
     write_csv(files["csv"], rows)
     seconds = time.monotonic() - t0
     write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,

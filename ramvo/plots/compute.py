@@ -35,8 +35,13 @@ def compute_curve(history: Sequence[Mapping[str, Any]], key: str) -> tuple[list[
 
 
 def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str | os.PathLike[str],
-                 title: str | None = None) -> Path:
-    """Draw the runs of each model (label -> run folders) against training CPU minutes."""
+                 title: str | None = None,
+                 references: Mapping[str, Mapping[str, float | None]] | None = None) -> Path:
+    """Draw the runs of each model (label -> run folders) against training CPU minutes.
+
+    ``references`` (label -> panel key -> value) draws a dashed horizontal line per label, e.g.
+    what constant motion scores on the validation sequence: the level a model must get under.
+    """
     import matplotlib.pyplot as plt
 
     histories = {label: [read_history(r) for r in folders] for label, folders in runs.items() if folders}
@@ -53,6 +58,9 @@ def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str 
                 if xs:
                     ax.plot(xs, ys, "-o", color=colour, ms=3, lw=1.2, alpha=0.8,
                             label=label if i == 0 else None)
+        for style, (label, values) in zip(("--", ":", "-."), (references or {}).items()):
+            if values.get(key) is not None:
+                ax.axhline(float(values[key]), color="0.35", ls=style, lw=1, label=label)
         ax.set_xlabel("training CPU time (min, all threads)")
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
