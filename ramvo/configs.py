@@ -132,6 +132,11 @@ class RamvoConfig:
     """Number of most recent supervised batches kept in the PPO replay memory."""
     entropy_coef: float = 0.0
     """Weight of the policy entropy bonus in the RL loss."""
+    step_loss: float = 0.0
+    """RAM-VO only: weight w of a deep-supervision term, the pose loss of the regressor reading the
+    core state after each glimpse but the last, averaged over those glimpses and added to the
+    supervised loss as w times it (0 = the paper: the last state only). Prediction still reads
+    the last state."""
     flip_augment: bool = False
     """Augment training pairs with horizontal flips (pose mirrored accordingly)."""
     reverse_augment: bool = False
@@ -192,7 +197,7 @@ class RamvoConfig:
                 fail(f"{key}={getattr(self, key)} must be >= 1")
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
-                    "photometric_augment", "budget_cpu_s"):
+                    "photometric_augment", "budget_cpu_s", "step_loss"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -238,6 +243,10 @@ class RamvoConfig:
         if self.policy == "learned" and self.rl == "none":
             warnings.warn(f"config {self.name!r}: policy 'learned' with rl=none keeps the "
                           "locator at its initial weights", stacklevel=3)
+        if self.step_loss > 0 and (self.model != "ramvo" or self.glimpses == 1):
+            warnings.warn(f"config {self.name!r}: step_loss={self.step_loss} has no effect "
+                          f"({'one glimpse' if self.model == 'ramvo' else 'a whole-image model'}: "
+                          "no state before the last to supervise)", stacklevel=3)
         if self.rl != "none" and self.rl_start_epoch >= self.epochs:
             warnings.warn(f"config {self.name!r}: rl_start_epoch={self.rl_start_epoch} >= "
                           f"epochs={self.epochs}, the policy is never trained", stacklevel=3)

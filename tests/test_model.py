@@ -333,3 +333,47 @@ def test_fused_coarse_encoders_give_the_same_outputs():
     assert twin.glimpse.unfuse().coarse is None
     with pytest.raises(ValueError, match="same architecture"):
         GroupedEncoders(list(model.glimpse.encoders))  # P1 differs from P2, P3
+
+
+# ---- deep supervision (step_loss) --------------------------------------------
+
+def test_step_loss_reads_the_state_after_every_glimpse_but_the_last_in_training_only() -> None:
+    from ramvo.train.step import HybridStep
+
+    torch.manual_seed(0)
+    cfg = small("random-8", "glimpses=4", "step_loss=0.5")
+    model = build_model(cfg)
+    pair = torch.randn(3, 2, 48, 80)
+    model.train()
+    out = model(pair, rollouts=2)
+    assert out.step_poses.shape == (6, 3, 6)
+    # the last step's pose is what the regressor reads at the end; the step poses are the earlier ones
+    assert not torch.allclose(out.step_poses[:, -1], out.pose)
+    model.eval()
+    with torch.no_grad():
+        assert model(pair).step_poses.shape == (3, 0, 6)
+        plain = build_model(small("random-8", "glimpses=4"))
+        plain.load_state_dict(model.state_dict())
+        plain.eval()
+        assert torch.equal(plain.infer(pair).pose, model.infer(pair).pose)  # prediction unchanged
+    model.train()
+    logs = HybridStep(model, cfg)(pair, torch.randn(3, 6), rl_on=False)
+    assert logs["loss_steps"] > 0
+    assert "loss_steps" not in HybridStep(plain.train(), plain.cfg)(pair, torch.randn(3, 6), rl_on=False)
+
+
+def test_step_loss_adds_its_term_to_the_supervised_gradient() -> None:
+    from ramvo.train.step import HybridStep
+
+    grads = {}
+    for w in (0.0, 1.0):
+        torch.manual_seed(0)
+        cfg = small("random-8", "glimpses=4", f"step_loss={w}", "grad_clip=0")
+        model = build_model(cfg).train()
+        step = HybridStep(model, cfg)
+        torch.manual_seed(1)
+        pair, target = torch.randn(4, 2, 48, 80), torch.randn(4, 6)
+        step.opt_sup.step = lambda *a, **k: None  # keep the weights: only the gradients are compared
+        step(pair, target, rl_on=False)
+        grads[w] = torch.cat([p.grad.flatten() for p in model.regressor.parameters()])
+    assert not torch.allclose(grads[0.0], grads[1.0])

@@ -36,6 +36,9 @@ class RamvoOutput(NamedTuple):
     """``[B, A, 2]`` policy means."""
     stds: torch.Tensor
     """``[B, A, 2]`` policy standard deviations."""
+    step_poses: torch.Tensor
+    """``[B, T-1, 6]`` the regressor read after glimpses 1 .. T-1 (training with
+    ``step_loss > 0`` only; ``[B, 0, 6]`` otherwise and for whole-image models)."""
 
 
 class VOModel(nn.Module, metaclass=ABCMeta):

@@ -275,6 +275,7 @@ class DeepVO(VOModel):
             states=empty(B, 0, self.cfg.hidden),
             means=empty(B, 0, 2),
             stds=empty(B, 0, 2),
+            step_poses=empty(B, 0, 6),
         )
 
     def forward(self, pair: torch.Tensor, deterministic: bool = False,

@@ -205,7 +205,11 @@ class RamVO(VOModel):
             noise = self.draw_noise(N, generator, pair.device)
         h = state[1][0]  # the empty top state [N, H]
         locations, actions, log_probs, baselines, states, means, stds = [], [], [], [], [], [], []
+        tops: list[torch.Tensor] = []  # the top states before the last glimpse (deep supervision)
+        steps = self.training and cfg.step_loss > 0
         for t in range(cfg.glimpses):
+            if steps and t > 0:
+                tops.append(h)
             if learned and (t > 0 or self.policy_first):
                 s = h.detach()
                 mean, std = self.locator(s, t)  # [N, 2], [N, 2]
@@ -239,6 +243,8 @@ class RamVO(VOModel):
             states=stack(states, cfg.hidden),
             means=stack(means, 2),
             stds=stack(stds, 2),
+            step_poses=(self.regressor(torch.cat(tops)).reshape(len(tops), N, 6).transpose(0, 1)
+                        if tops else pair.new_zeros(N, 0, 6)),
         )
 
     def infer(self, pair: torch.Tensor) -> RamvoOutput:

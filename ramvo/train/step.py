@@ -65,7 +65,7 @@ class _Forward(torch.nn.Module):
             out = self.model(pair)
             log_var = out.pose.new_zeros(0)
         return (out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var,
-                out.means)
+                out.means, out.step_poses)
 
 
 def _default_fail(what: str) -> Exception:
@@ -126,7 +126,8 @@ class HybridStep:
         cfg = self.cfg
         with self.guard(), self._autocast(pair):
             outputs = self.forward(pair)
-        pose, log_probs, baselines, states, actions, stds, log_var, means = (o.float() for o in outputs)
+        pose, log_probs, baselines, states, actions, stds, log_var, means, step_poses = (
+            o.float() for o in outputs)
         K = self.rollouts
         if K > 1:
             target = target.repeat_interleave(K, dim=0)
@@ -142,6 +143,13 @@ class HybridStep:
             loss_sup = per_sample.mean()
         rl_on = rl_on and log_probs.numel() > 0 and self.opt_rl is not None
         total = loss_sup
+        if step_poses.numel() > 0:  # deep supervision: the pose read after every earlier glimpse
+            steps = step_poses.shape[1]
+            step_sample, _, _ = supervised_loss(step_poses.reshape(-1, 6),
+                                                target.repeat_interleave(steps, dim=0), cfg.rot_weight)
+            loss_steps = step_sample.mean()
+            total = total + cfg.step_loss * loss_steps
+            logs["loss_steps"] = float(loss_steps.detach())
         if rl_on and cfg.rl == "reinforce":
             adv = normalise(advantage) if advantage is not None else None
             rl = reinforce_losses(log_probs, baselines, reward, adv)
