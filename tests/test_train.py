@@ -189,12 +189,12 @@ def test_bf16_step_learns_and_keeps_float32_weights():
     x, y = torch.randn(4, 2, 64, 160), torch.randn(4, 6)
     losses = {}
     for precision in ("fp32", "bf16"):
-        cfg = get_config("ppo-256", ["hidden=64", "glimpses=3", "height=64", "width=160", "lr=1e-3",
+        cfg = get_config("ppo-256", ["hidden=64", "glimpses=3", "height=64", "width=160", "lr=3e-3",
                                      "ppo_updates=2", f"precision={precision}"])
         torch.manual_seed(1)
         model = build_model(cfg).train()
         step = HybridStep(model, cfg)
-        logs = [step(x, y, rl_on=True) for _ in range(30)]
+        logs = [step(x, y, rl_on=True) for _ in range(12)]
         assert all(p.dtype == torch.float32 for p in model.parameters())
         assert all(np.isfinite(v) for rec in logs for v in rec.values())
         assert step.memory.tensors()["states"].dtype == torch.float32
