@@ -82,8 +82,8 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
             ("deepvo-small", "espvo-small"),
         ),
         ExperimentPreset(
-            "budget", f"RAM-VO's glimpses against random and centred ones and against DeepVO (small) "
-            f"at equal training CPU time ({BUDGET_CPU_S / 60:.0f} CPU-minutes each)",
+            "budget", "RAM-VO's glimpses against random and centred ones and against DeepVO (small) "
+            "at equal training CPU time (budget_cpu_s each)",
             ("anchored-256", "random-8", "center-1", "deepvo-small"), ("constant",),
             labels={"anchored-256": "RAM-VO: 8 learned glimpses (anchored-256)"},
             overrides=(f"budget_cpu_s={BUDGET_CPU_S}", "epochs=10000", "val_every=1"),
