@@ -3,6 +3,7 @@ each model alike."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,6 @@ from conftest import tiny_overrides
 from ramvo.configs import get_config
 from ramvo.errors import PlotError
 from ramvo.experiment import EXPERIMENTS, ExperimentOptions, run_experiment
-from ramvo.experiment.run import validation_references
 from ramvo.plots.compute import compute_curve, plot_compute
 from ramvo.train.trainer import TrainOptions, train
 
@@ -59,7 +59,7 @@ def test_budget_experiment_gives_each_model_the_same_cpu_budget(tiny_data: Path,
     assert all(r["cpu_seconds"] > 0 for r in res.runs)
     assert res.files["compute"].stat().st_size > 10_000
     # constant motion on the validation sequences: the reference line of the compute plot
-    refs = validation_references(res.preset, res.split, tmp_path / "exp", tiny_data, 1.0)
+    refs = json.loads(res.files["json"].read_text())["validation_references"]
     assert list(refs) == ["constant motion"] and refs["constant motion"]["val_rpe_trans"] > 0
     assert "| constant motion |" in res.markdown
     assert "RAM-VO: 8 learned glimpses (anchored-256)" in res.markdown and "CPU-min, 1 epochs" in res.markdown

@@ -45,8 +45,7 @@ class ExperimentPreset:
     """``key=value`` config overrides of this table, applied to every config before ``--set``."""
     compute_plot: bool = False
     """Also draw validation error against training CPU time (``compute.png``), with the baselines'
-    test figures as reference lines (the test sequence is the validation one on the shared subset
-    and on synthetic folders; on the paper split they are only a guide)."""
+    figures on the same validation sequences as reference lines."""
 
     def label(self, key: str) -> str:
         return self.labels.get(key, LABELS.get(key, key))

@@ -227,24 +227,12 @@ def _evaluate_baseline(name: str, folder: Path, data: Path, names: Sequence[str]
     return Evaluator(folder, key, gt).evaluate(names, predict)
 
 
-def validation_references(preset: ExperimentPreset, split: Any, out: Path, data: Path,
-                           step: float) -> dict[str, dict[str, float | None]]:
-    """Per baseline label: its mean ``val_*`` metrics over the split's validation sequences, the
-    ones the runs' histories were validated on (lines of the compute plot)."""
-    val = list(split.val)
-    if not val:
-        return {}
-    poses = {name: read_sequence(data, name).poses for name in val}
-    if any(p is None for p in poses.values()):
-        return {}
-    gt = {name: rebase(p) for name, p in poses.items()}
-    refs = {}
-    for name in preset.baselines:
-        results = _evaluate_baseline(name, out / "baselines" / name / "validation", data, val, gt, step)
-        refs[preset.label(name)] = {f"val_{k}": finite(np.mean([results[n][k] for n in val]))
-                                    if all(results[n].get(k) is not None for n in val) else None
-                                    for k in ("rpe_trans", "rpe_rot", "ate")}
-    return refs
+def _validation_means(results: Mapping[str, Mapping[str, Any]], val: Sequence[str]) -> dict[str, float | None]:
+    """The mean ``val_*`` metrics of a baseline over the validation sequences ``val``, the ones the
+    runs' histories were validated on (its lines in the compute plot)."""
+    return {f"val_{k}": finite(float(np.mean([results[n][k] for n in val])))
+            if val and all(results[n].get(k) is not None for n in val) else None
+            for k in ("rpe_trans", "rpe_rot", "ate")}
 
 
 def _training_cost(preset: ExperimentPreset, run_log: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
@@ -287,6 +275,11 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
             raise ExperimentError(f"sequence {name} of split {split.name!r} has no ground truth "
                                   f"({data / 'poses' / (name + '.txt')}); it cannot be evaluated")
         gt[name] = rebase(poses)
+    if preset.compute_plot:  # the validation sequences too, for the compute plot's reference lines
+        for name in split.val:
+            poses = read_sequence(data, name).poses if name not in gt else None
+            if poses is not None:
+                gt[name] = rebase(poses)
     step = mean_step_length([gt[n] for n in sets["train"]])
 
     out = check_output_dir(opts.out, "experiment folder")
@@ -309,10 +302,16 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
                         "config_hash": run.config.config_hash(), "status": status,
                         "epochs": len(history), "cpu_seconds": cpu_seconds(history)})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
+    # the compute plot's reference lines: the baselines on the validation sequences as well
+    val = [n for n in split.val if n in gt] if preset.compute_plot else []
+    references: dict[str, dict[str, float | None]] = {}
     for name in preset.baselines:
         log.info("baseline %s", name)
-        results = _evaluate_baseline(name, out / "baselines" / name, data, names, gt, step)
+        results = _evaluate_baseline(name, out / "baselines" / name, data, list(dict.fromkeys([*names, *val])),
+                                     gt, step)
         per_sequence += _per_sequence(name, None, sets, results)
+        if val:
+            references[preset.label(name)] = _validation_means(results, val)
 
     rows = result_rows(preset, per_sequence, configs, run_log)
     summary = summarise(preset, rows)
@@ -325,6 +324,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         "epochs": opts.epochs,
         "overrides": [*preset.overrides, *opts.overrides],
         "training": _training_cost(preset, run_log),
+        "validation_references": references,
         "constant_step_m": step,
         "configs": list(preset.configs),
         "partial": preset.configs != get_experiment(preset.name).configs,
@@ -334,7 +334,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     if preset.compute_plot:
         by_config = {preset.label(k): [r.folder for r in runs if r.key == k] for k in preset.configs}
         files["compute"] = plot_compute(by_config, out / "compute.png", title=preset.title,
-                                        references=validation_references(preset, split, out, data, step))
+                                        references=references)
     write_csv(files["csv"], rows)
     seconds = time.monotonic() - t0
     write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,
