@@ -15,6 +15,9 @@ PIP    := $(PY) -m pip install --quiet --disable-pip-version-check --no-compile
 # default index would give the CUDA build:
 #   make setup TORCH_PIP_ARGS="--index-url https://download.pytorch.org/whl/cpu"
 TORCH_PIP_ARGS ?=
+# Test processes (pytest-xdist; each test module runs whole in one of them, on one thread):
+# "auto" is one a CPU core
+TEST_WORKERS ?= auto
 
 .PHONY: demo test setup clean
 
@@ -34,7 +37,7 @@ $(TEST_STAMP): $(STAMP)
 
 # pytest's exit status 5 means "no test collected": reported, not treated as a failure.
 test: $(TEST_STAMP)
-	@$(PY) -m pytest -q --durations=15 || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
+	@$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 || { rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; else exit $$rc; fi; }
 
 demo: $(STAMP)
 	$(VENV)/bin/ramvo demo --out demo-out

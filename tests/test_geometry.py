@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import KITTI_POSES, needs_poses
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -149,12 +149,15 @@ def test_euler_wraps_at_pi() -> None:
 
 
 @given(roll=angle, yaw=angle, offset=st.floats(-1e-3, 1e-3), sign=st.sampled_from([-1.0, 1.0]))
+@example(roll=3.0, yaw=0.0, offset=5.960464477539063e-08, sign=-1.0)  # inside SciPy's gimbal threshold
 @settings(max_examples=100, deadline=None)
 def test_near_gimbal_matrix_round_trip(roll: float, yaw: float, offset: float, sign: float) -> None:
     e = np.array([roll, sign * (np.pi / 2 - abs(offset)), yaw])
     R = g.matrix_from_euler(e)
     back = g.euler_from_matrix(R)
-    assert np.allclose(g.matrix_from_euler(back), R, atol=1e-7)
+    # within 1e-7 rad of +-pi/2 SciPy takes the pitch as gimbal lock and sets one angle to 0:
+    # entries scaled by cos(pitch) (<= 1e-7 there) may change sign, an error of up to 2e-7
+    assert np.allclose(g.matrix_from_euler(back), R, atol=3e-7)
 
 
 def test_horizontal_flip_negates_roll_yaw_and_x() -> None:
