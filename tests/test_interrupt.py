@@ -182,8 +182,14 @@ def test_ctrl_c_inside_an_update(tiny_data, cache_dir, reference, tmp_path, monk
     last = tmp_path / "run" / "checkpoints" / "last.pt"
     state = load_checkpoint(last)
     assert (state["epoch"], state["batch"], state["step"]) == ((1, 1, 3) if presses == 1 else (1, 0, 2))
+    # the CPU time of the epoch's batches before the interrupt is kept (0 at an epoch boundary)...
+    carried = state["epoch_cpu_seconds"]
+    assert (carried > 0) if presses == 1 else (carried == 0)
     T.train(cfg, opts(resume=True))
     _assert_same_training(reference / "checkpoints" / "last.pt", last)
+    # ... and counted in the resumed epoch's cpu_seconds (what budget_cpu_s adds up)
+    epoch2 = load_checkpoint(last)["history"][1]
+    assert epoch2["epoch"] == 2 and epoch2["cpu_seconds"] >= carried
 
 
 # ---------------------------------------------------------------- SIGKILL

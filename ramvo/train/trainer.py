@@ -134,6 +134,10 @@ class Trainer:
         # reports the same epoch means)
         self._epoch_sums: dict[str, float] = {}
         self._epoch_count = 0
+        # CPU seconds of the current epoch's batches: the part before a resume is checkpointed,
+        # so an interrupted epoch counts all of its CPU time (cpu_seconds, budget_cpu_s)
+        self._epoch_cpu = 0.0
+        self._cpu_start: float | None = None  # process_time() at which this epoch's count began
         # Ctrl-C/SIGTERM during an update is deferred to the end of that update, and the RNG
         # state of the last batch boundary is what an interrupt checkpoint records: a resume
         # then replays exactly what the uninterrupted run would have done
@@ -256,6 +260,7 @@ class Trainer:
         self.history = list(state.get("history", []))
         self._epoch_sums = {str(k): float(v) for k, v in state.get("epoch_sums", {}).items()}
         self._epoch_count = int(state.get("epoch_count", 0))
+        self._epoch_cpu = float(state.get("epoch_cpu_seconds", 0.0))
         set_rng_state(state["rng"])
         log.info("resumed %s at epoch %d, batch %d", self.run_dir, self.epoch, self.batch)
 
@@ -277,11 +282,16 @@ class Trainer:
             "history": list(self.history),
             "epoch_sums": dict(self._epoch_sums),
             "epoch_count": self._epoch_count,
+            "epoch_cpu_seconds": self._epoch_cpu_seconds(),
             "split": self.opt.split,
             "preprocess": self.settings.to_dict(),
             "camera": self.camera.to_dict() if self.camera is not None else None,
             "fps": self.fps,
         }
+
+    def _epoch_cpu_seconds(self) -> float:
+        """CPU seconds of the current epoch's batches so far, those before a resume included."""
+        return self._epoch_cpu if self._cpu_start is None else time.process_time() - self._cpu_start
 
     def save(self, name: str = "last.pt", rng: dict[str, Any] | None = None) -> Path:
         path = self.ckpt_dir / name
@@ -477,7 +487,7 @@ class Trainer:
         signals = (signal.SIGINT, signal.SIGTERM)
         old_handlers = {s: signal.getsignal(s) for s in signals}
         # between the end of an epoch's batches and its last.pt: what to save if interrupted there
-        closing: tuple[int, int, dict[str, Any], int, dict[str, Any] | None] | None = None
+        closing: tuple[int, int, dict[str, Any], int, dict[str, Any] | None, float] | None = None
 
         def _interrupt(signum: int, frame: Any) -> None:  # SIGTERM behaves like Ctrl-C
             if self._in_step and not self.dist.enabled:
@@ -495,11 +505,14 @@ class Trainer:
                 pass
         try:
             while self.epoch < self.epochs and not self.budget_spent():
-                t0, c0 = time.monotonic(), time.process_time()
+                t0 = time.monotonic()
+                self._cpu_start = time.process_time() - self._epoch_cpu
                 rl_this_epoch = self.rl_active()
                 train_logs = self.train_epoch()
-                cpu_seconds = time.process_time() - c0
-                closing = (self.epoch, self.batch, dict(self.best), len(self.history), self._boundary_rng)
+                cpu_seconds = time.process_time() - self._cpu_start
+                self._cpu_start, self._epoch_cpu = None, 0.0
+                closing = (self.epoch, self.batch, dict(self.best), len(self.history), self._boundary_rng,
+                           cpu_seconds)
                 self.epoch += 1
                 self.batch = 0
                 record: dict[str, Any] = {"epoch": self.epoch, "step": self.step, **train_logs}
@@ -538,6 +551,7 @@ class Trainer:
                 rng = self._boundary_rng
                 if closing is not None:  # during validation or the epoch's saves: redo them on resume
                     self.epoch, self.batch, self.best, rng = closing[0], closing[1], closing[2], closing[4]
+                    self._epoch_cpu = closing[5]
                     del self.history[closing[3]:]
                 path = self.save("last.pt", rng=rng)
                 log.warning("interrupted: checkpoint saved to %s (resume with --resume)", path)
