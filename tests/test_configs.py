@@ -126,6 +126,8 @@ def test_malformed_override():
     ({"rollouts": 0}, "rollouts"),
     ({"predict_rollouts": -1}, "predict_rollouts"),
     ({"photometric_augment": 1.0}, "photometric_augment"),
+    ({"skip_augment": 1.5}, "skip_augment"),
+    ({"skip_augment": -0.1}, "skip_augment"),
 ])
 def test_validation(changes, match):
     with pytest.raises(ConfigError, match=match):

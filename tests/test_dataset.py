@@ -101,6 +101,52 @@ def test_time_reversal_swaps_the_frames_and_inverts_the_motion(seqs: list[Cached
     assert 60 < sum(drawn) < 140
 
 
+def test_frame_skip_pairs_t_with_t_plus_2_and_composes_the_motion(seqs: list[CachedSequence]) -> None:
+    from ramvo.geometry import invert, pose_to_vector, vector_to_pose
+
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, flip=True, reverse=True, skip=0.5)
+    # pair 5 is frames 1, 2 of sequence 01 (4 frames); skipped: frames 1 and 3
+    pair, target = ds.item(5, skipped=True)
+    expected = (seqs[1].frames[[1, 3]].astype(np.float64) - image_stats.mean) / image_stats.std
+    np.testing.assert_allclose(pair.numpy(), expected, rtol=1e-5, atol=1e-5)
+    steps = relative_targets(seqs[1].poses)
+    composed = pose_to_vector(vector_to_pose(steps[1]) @ vector_to_pose(steps[2]))
+    np.testing.assert_allclose(ds.raw_target(5, skipped=True), composed, atol=1e-12)
+    np.testing.assert_allclose(target.numpy(), target_stats.normalize(composed), rtol=1e-5, atol=1e-5)
+    # reversed and flipped as any pair: the inverse, mirrored
+    inverse = pose_to_vector(invert(vector_to_pose(composed)))
+    np.testing.assert_allclose(ds.raw_target(5, flipped=True, reversed=True, skipped=True), inverse * FLIP_SIGNS,
+                               atol=1e-12)
+    back, _ = ds.item(5, reversed=True, skipped=True)
+    assert torch.equal(back, pair.flip(0))
+    # the last pair of a sequence (frames 2, 3 of 01) has nothing to skip to: it stays a plain pair
+    assert not ds.can_skip(6) and ds.can_skip(5)
+    plain_last, plain_target = ds.item(6)
+    last, last_target = ds.item(6, skipped=True)
+    assert torch.equal(last, plain_last) and torch.equal(last_target, plain_target)
+    with pytest.raises(IndexError, match="no frame to skip to"):
+        ds.raw_target(6, skipped=True)
+    # drawn with probability skip, and the batch draws what the items draw
+    torch.manual_seed(1)
+    drawn = [ds._draw()[3] for _ in range(200)]
+    assert 60 < sum(drawn) < 140
+    torch.manual_seed(7)
+    items = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+    torch.manual_seed(7)
+    pairs, targets = ds.batch(list(range(len(ds))))
+    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+    # off, nothing is drawn for it: the other augmentations' draws are those of before
+    off = PairDataset(seqs, image_stats, target_stats, flip=True, reverse=True)
+    torch.manual_seed(2)
+    first = [off._draw()[:2] for _ in range(20)]
+    torch.manual_seed(2)
+    assert [(bool(torch.rand(()) < 0.5), bool(torch.rand(()) < 0.5)) for _ in range(20)] == first
+    assert not any(off._draw()[3] for _ in range(50))
+    with pytest.raises(DataError, match="probability"):
+        PairDataset(seqs, image_stats, target_stats, skip=1.5)
+
+
 def test_photometric_changes_each_frame_and_not_the_label(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs, stride=1)
     ds = PairDataset(seqs, image_stats, target_stats, photometric=0.2)

@@ -55,6 +55,19 @@ def test_overfits_a_tiny_synthetic_set(tiny_data, cache_dir):
     assert losses[-1] < losses[0] / 10, (losses[0], losses[-1])
 
 
+def test_training_pairs_get_the_configs_augmentations(tiny_data, cache_dir, tmp_path):
+    from ramvo.train.trainer import Trainer
+
+    cfg = get_config("ppo-256", [*tiny_overrides(), "skip_augment=0.25", "photometric_augment=0.1",
+                                 "reverse_augment=true"])
+    trainer = Trainer(cfg, TrainOptions(data=tiny_data, split="synthetic", out=tmp_path / "run",
+                                        cache_dir=cache_dir, progress=False, device="cpu"))
+    trainer._load_data()
+    ds = trainer.train_set
+    assert (ds.skip, ds.photometric, ds.reverse, ds.flip) == (0.25, 0.1, True, cfg.flip_augment)
+    assert all(v.skip == 0 and v.photometric == 0 and not v.reverse for v in trainer.val_sets.values())
+
+
 def _weights(path: Path) -> dict[str, torch.Tensor]:
     return load_checkpoint(path)["model"]
 

@@ -32,8 +32,18 @@ flip too, the mirrored inverse, since ``M T^-1 M = (M T M)^-1``). With
 ``photometric=s > 0`` each frame of an item gets its own gain and offset in
 z-scored units, ``x' = (1 + a) x + b`` with ``a, b`` uniform in ``[-s, s]``
 (an exposure change between the frames, as in KITTI); the label is unchanged.
-The draws of an item come in a fixed order (flip, reversal, photometric), each
-only when its augmentation is on.
+
+Frame skipping
+--------------
+With ``skip=p > 0`` an item is, with probability ``p``, frames ``t`` and ``t+2``
+instead of ``t`` and ``t+1``, with the exact composed motion ``T_t^-1 T_{t+2}``
+as its target: the same street driven twice as fast (or filmed at half the
+frame rate). It widens the range of speeds the model sees beyond those of the
+training drives; the last pair of a sequence never skips. Flips and reversal
+apply to the skipped pair as to any other.
+
+The draws of an item come in a fixed order (flip, reversal, photometric, skip),
+each only when its augmentation is on.
 """
 
 from __future__ import annotations
@@ -92,6 +102,7 @@ class PairDataset(Dataset):
         flip: mirror each item with probability 1/2 (training augmentation).
         reverse: play each item backwards with probability 1/2 (training augmentation).
         photometric: strength of the per-frame gain and offset (0 = off).
+        skip: probability that an item skips a frame (frames ``t``, ``t+2``; 0 = off).
     """
 
     def __init__(
@@ -102,6 +113,7 @@ class PairDataset(Dataset):
         flip: bool = False,
         reverse: bool = False,
         photometric: float = 0.0,
+        skip: float = 0.0,
     ) -> None:
         if not sequences:
             raise DataError("a pair dataset needs at least one sequence")
@@ -111,6 +123,9 @@ class PairDataset(Dataset):
         self.flip = flip
         self.reverse = reverse
         self.photometric = float(photometric)
+        self.skip = float(skip)
+        if not 0.0 <= self.skip <= 1.0:
+            raise DataError(f"skip is a probability in [0, 1], got {skip}")
         self.has_targets = target_stats is not None
         for seq in self.sequences:
             if len(seq) < 2:
@@ -125,6 +140,12 @@ class PairDataset(Dataset):
         # Unnormalised targets [len(seq) - 1, 6] per sequence (small: 6 numbers a pair).
         self._raw_targets = [
             relative_targets(s.poses) if self.has_targets and s.poses is not None else None
+            for s in self.sequences
+        ]
+        # the motion from frame t to t+2 [len(seq) - 2, 6], for frame skipping
+        self._skip_targets = [
+            pose_to_vector(invert(s.poses[:-2]) @ s.poses[2:])
+            if self.has_targets and s.poses is not None and self.skip > 0 and len(s) > 2 else None
             for s in self.sequences
         ]
         self._reversed_targets = [
@@ -145,13 +166,28 @@ class PairDataset(Dataset):
         k = int(np.searchsorted(self._starts, index, side="right")) - 1
         return k, int(index - self._starts[k])
 
-    def raw_target(self, index: int, flipped: bool = False, reversed: bool = False) -> np.ndarray:
-        """Unnormalised target ``[6]`` float64 of pair ``index`` (zeros without targets)."""
+    def can_skip(self, index: int) -> bool:
+        """Whether pair ``index`` has a frame ``t+2`` to skip to."""
+        k, t = self.locate(index)
+        return t + 2 < len(self.sequences[k])
+
+    def raw_target(self, index: int, flipped: bool = False, reversed: bool = False,
+                   skipped: bool = False) -> np.ndarray:
+        """Unnormalised target ``[6]`` float64 of pair ``index`` (zeros without targets); with
+        ``skipped`` the motion from frame ``t`` to ``t+2``."""
         k, t = self.locate(index)
         raw = self._raw_targets[k]
         if raw is None:
             return np.zeros(6)
-        if reversed:
+        if skipped:
+            if not self.can_skip(index):
+                raise IndexError(f"pair {index} is the last of sequence {self.sequences[k].name}: no frame to skip to")
+            poses = self.sequences[k].poses
+            skip = self._skip_targets[k]
+            v = skip[t] if skip is not None else pose_to_vector(invert(poses[t]) @ poses[t + 2])
+            if reversed:
+                v = pose_to_vector(invert(vector_to_pose(v)))
+        elif reversed:
             inverse = self._reversed_targets[k]
             v = inverse[t] if inverse is not None else pose_to_vector(invert(vector_to_pose(raw[t])))
         else:
@@ -159,21 +195,23 @@ class PairDataset(Dataset):
         return v * FLIP_SIGNS if flipped else v.copy()
 
     def item(self, index: int, flipped: bool = False, reversed: bool = False,
-             photometric: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+             photometric: np.ndarray | None = None, skipped: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Pair ``index``, mirrored if ``flipped``, backwards if ``reversed``, with per-frame
-        ``photometric [2, 2]`` (gain - 1, offset) rows: ``(float32 [2, H, W], float32 [6])``."""
+        ``photometric [2, 2]`` (gain - 1, offset) rows, frames ``t`` and ``t+2`` if ``skipped``
+        (and the pair is not its sequence's last): ``(float32 [2, H, W], float32 [6])``."""
         k, t = self.locate(index)
         h, w = self.sequences[k].frames.shape[1:3]
         pair = np.empty((2, h, w), dtype=np.float32)
-        target = self._fill(index, flipped, reversed, photometric, pair)
+        target = self._fill(index, flipped, reversed, photometric, pair, skipped=skipped)
         return torch.from_numpy(pair), torch.from_numpy(target.astype(np.float32))
 
     def _fill(self, index: int, flipped: bool, reversed: bool, photometric: np.ndarray | None,
-              out: np.ndarray, scratch: np.ndarray | None = None) -> np.ndarray:
+              out: np.ndarray, scratch: np.ndarray | None = None, skipped: bool = False) -> np.ndarray:
         """Write pair ``index`` (augmented) into ``out [2, H, W]``; return its (normalised) target."""
         k, t = self.locate(index)
         seq = self.sequences[k]
-        frames = seq.frames[t : t + 2]
+        skipped = skipped and self.can_skip(index)
+        frames = seq.frames[t : t + 3 : 2] if skipped else seq.frames[t : t + 2]
         if reversed:
             frames = frames[::-1]
         if flipped:
@@ -186,20 +224,21 @@ class PairDataset(Dataset):
             for f in range(2):
                 out[f] *= np.float32(1.0 + photometric[f, 0])
                 out[f] += np.float32(photometric[f, 1])
-        target = self.raw_target(index, flipped, reversed)
+        target = self.raw_target(index, flipped, reversed, skipped)
         return self.target_stats.normalize(target) if self.target_stats is not None else target
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         return self.item(index, *self._draw())
 
-    def _draw(self) -> tuple[bool, bool, np.ndarray | None]:
-        """This item's augmentation: (flip, reverse, photometric ``[2, 2]`` or None)."""
+    def _draw(self) -> tuple[bool, bool, np.ndarray | None, bool]:
+        """This item's augmentation: (flip, reverse, photometric ``[2, 2]`` or None, skip)."""
         flipped = self.flip and bool(torch.rand(()) < 0.5)
         reversed = self.reverse and bool(torch.rand(()) < 0.5)
         photometric = None
         if self.photometric > 0:
             photometric = ((torch.rand(2, 2, dtype=torch.float64) * 2 - 1) * self.photometric).numpy()
-        return flipped, reversed, photometric
+        skipped = self.skip > 0 and bool(torch.rand(()) < self.skip)
+        return flipped, reversed, photometric, skipped
 
     def batch(self, indices: Sequence[int], out: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Items ``indices`` stacked: ``(float32 [B, 2, H, W], float32 [B, 6])``.
@@ -225,7 +264,8 @@ class PairDataset(Dataset):
             if seq.frames.shape[1:3] != (h, w):
                 raise DataError(f"sequence {seq.name} is cached at {seq.frames.shape[2]}x{seq.frames.shape[1]}, "
                                 f"not {w}x{h} like the rest of the batch; rebuild its cache")
-            targets[b] = self._fill(index, *aug, pairs[b], scratch)
+            flipped, reversed, photometric, skipped = aug
+            targets[b] = self._fill(index, flipped, reversed, photometric, pairs[b], scratch, skipped)
         return torch.from_numpy(pairs), torch.from_numpy(targets)
 
 

@@ -195,6 +195,7 @@ class Trainer:
         self.train_set = PairDataset(
             self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
             reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
+            skip=self.cfg.skip_augment,
         )
         self.val_sets = {
             s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
