@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# Leave-one-out recipe comparison on the shared real KITTI subset: each recipe is trained
+# four times, on three of 00, 02, 05, 07, and tested on the fourth (splits loo-00 ... loo-07),
+# every run with the same training CPU time, 1 thread a process. A recipe's figure is
+# the mean over the four held-out drives of its last epoch (no early stopping on them).
+#
+#   bash scripts/run_loo.sh [CPU_SECONDS] [OUT] [RECIPE ...]
+#   # default 1200 s, runs/loo, recipes "anchored" and "anchored-step1"
+#
+# A recipe is a name from the table below; each runs in a process of its own, its folds
+# one after the other (FOLDS="00 02" runs only those, e.g. to share one recipe's folds
+# between two calls). Resumable: rerun the same command after an interruption. The
+# table: .venv/bin/python scripts/loo_table.py OUT --data $RAMVO_KITTI
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUDGET=${1:-1200}
+OUT=${2:-runs/loo}
+shift 2 2>/dev/null || shift $#
+RECIPES=("$@")
+[ ${#RECIPES[@]} -gt 0 ] || RECIPES=(anchored anchored-step1)
+KITTI=${RAMVO_KITTI:-../shared/data/kitti}
+
+recipe_args() {  # the config and overrides of a recipe
+    case "$1" in
+        anchored)       echo "--config anchored-256" ;;
+        anchored-step1) echo "--config anchored-256 --set step_loss=1" ;;
+        anchored-skip)  echo "--config anchored-256 --set skip_augment=0.3" ;;
+        anchored-step1-skip) echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
+        spread-step1)   echo "--config spread-8 --set hidden=256 --set step_loss=1 --set batch_size=16 --set lr=3e-4 --set flip_augment=true --set photometric_augment=0.1 --set val_every=1 --set num_workers=0" ;;
+        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-skip, anchored-step1-skip, spread-step1)" >&2; exit 2 ;;
+    esac
+}
+
+run_recipe() {
+    local recipe=$1 args
+    args=$(recipe_args "$recipe")
+    for fold in ${FOLDS:-00 02 05 07}; do
+        local dir="$OUT/$recipe/loo-$fold" resume=""
+        [ -f "$dir/checkpoints/last.pt" ] && resume=--resume
+        [ -f "$dir/done" ] && continue
+        # shellcheck disable=SC2086
+        env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $args --data "$KITTI" \
+            --split "loo-$fold" --out "$dir" --epochs 1000 --set budget_cpu_s="$BUDGET" \
+            --no-progress $resume
+        touch "$dir/done"
+    done
+}
+
+mkdir -p "$OUT"
+pids=()
+for recipe in "${RECIPES[@]}"; do
+    recipe_args "$recipe" > /dev/null
+    mkdir -p "$OUT/$recipe"
+    run_recipe "$recipe" > "$OUT/$recipe/train.log" 2>&1 &
+    pids+=($!)
+done
+for pid in "${pids[@]}"; do wait "$pid"; done
+.venv/bin/python scripts/loo_table.py "$OUT" --data "$KITTI"

@@ -1,0 +1,56 @@
+"""scripts/loo_table.py: the leave-one-out table of scripts/run_loo.sh."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import KITTI, needs_kitti
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "loo_table.py"
+
+
+def _fold(folder: Path, rpe: list[float]) -> None:
+    folder.mkdir(parents=True)
+    with open(folder / "history.jsonl", "w") as f:
+        for epoch, value in enumerate(rpe, 1):
+            f.write(json.dumps({"epoch": epoch, "loss": 1.0 / epoch, "cpu_seconds": 60.0, "val_ate": 10 * value,
+                                "val_rpe_trans": value, "val_rpe_rot": 2 * value, "val_t_rel": None}) + "\n")
+
+
+def _table(runs: Path, *extra: str) -> str:
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(runs), *extra], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (runs / "loo.png").stat().st_size > 0
+    return (runs / "loo.md").read_text()
+
+
+def test_a_fold_is_the_mean_of_its_last_three_epochs_and_a_recipe_the_mean_of_its_folds(tmp_path: Path):
+    _fold(tmp_path / "a" / "loo-00", [0.9, 0.5, 0.4, 0.3, 0.2])  # last three: 0.3
+    _fold(tmp_path / "a" / "loo-02", [0.8, 0.5])                  # fewer epochs: both, 0.65
+    _fold(tmp_path / "b" / "loo-00", [0.1, 0.9, 0.9, 0.9])        # the best epoch is not chosen: 0.9
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in _table(tmp_path).splitlines()}
+    assert "| 5 | 5.0 | 0.200 | - | - | 3.00 | 0.300 | 0.600 |" in rows[("a", "00")]
+    assert "| 0.650 |" in rows[("a", "02")]
+    assert "**0.475**" in rows[("**a**", "**mean of 2**")]  # (0.3 + 0.65) / 2
+    assert "**0.900**" in rows[("**b**", "**mean of 1**")]
+
+
+@needs_kitti
+def test_constant_motion_rows_from_the_other_three_drives(tmp_path: Path):
+    from ramvo.trajectory import read_kitti, write_kitti
+
+    _fold(tmp_path / "a" / "loo-07", [0.3, 0.2, 0.1])
+    half = read_kitti(KITTI / "poses" / "07.txt")
+    half[:, :3, 3] *= 0.5  # the last validation saw the car at half its speed
+    (tmp_path / "a" / "loo-07" / "val").mkdir()
+    write_kitti(tmp_path / "a" / "loo-07" / "val" / "07.txt", half)
+    table = _table(tmp_path, "--data", str(KITTI))
+    assert "| 0.200 | 0.400 | 0.50 | 1.00 |" in next(line for line in table.splitlines() if line.startswith("| a | 07 |"))
+    # 07's constant motion: the mean step of 00, 02 and 05, as in the budget table (0.401 m, 14.33 m)
+    row = next(line for line in table.splitlines() if line.startswith("| constant motion | 07 |"))
+    assert "| 14.33 | 0.401 | 1.725 |" in row
+    assert "(3)" in next(line for line in table.splitlines() if "**constant motion**" in line)  # t_rel: 3 drives
