@@ -5,15 +5,16 @@
 Reads OUT/<recipe>/loo-XX/history.jsonl. A fold's figures are the mean of its last three
 validated epochs on the held-out drive XX (never its best epoch: choosing the epoch by the
 held-out drive would be choosing by the test figure). A recipe's figure is the mean over its
-folds (t_rel and r_rel over the drives long enough for them: "(n)" says how many).
-With --data, two more columns come from the last validation's trajectory (val/XX.txt):
-"speed ratio", the mean predicted step length over the true one, and "speed corr", the
-correlation of the predicted and true step lengths pair by pair: whether the model sees
-how fast the car moves, or predicts a typical step. Writes
+folds (t_rel and r_rel over the drives long enough for them: "(n)" says how many). Writes
 loo.md (the table) and loo.png (validation error against training CPU time, a line a fold)
-beside the runs, and prints the table. With --data, each held-out drive also gets the row of
-constant motion (the mean step of the three training drives, straight ahead): the level a
-model must get under.
+to --out and prints the table.
+
+With --data (the KITTI root the runs read), each held-out drive also gets the row of
+constant motion (the mean step of the three training drives, straight ahead), the level a
+model must get under, and each fold two columns from its last validation's trajectory
+(val/XX.txt): "speed ratio", the mean predicted step length over the true one, and "speed
+corr", the correlation of predicted and true step lengths pair by pair: whether the model
+sees how fast the car moves, or predicts a typical step.
 """
 
 from __future__ import annotations
@@ -53,15 +54,16 @@ def mean_cells(rows: list[dict[str, float]]) -> str:
     return " | ".join(cells)
 
 
-def constant_rows(data: Path, folds: list[str]) -> list[dict[str, float]]:
+def constant_rows(data: Path) -> list[dict[str, float]]:
     """Constant motion's figures on each held-out drive, its step from the other three."""
     from ramvo.baselines.constant import constant_motion, mean_step_length
+    from ramvo.data.splits import SHARED_SUBSET
     from ramvo.metrics import evaluate
     from ramvo.trajectory import read_kitti
 
-    poses = {f: read_kitti(data / "poses" / f"{f}.txt") for f in ("00", "02", "05", "07")}
+    poses = {f: read_kitti(data / "poses" / f"{f}.txt") for f in SHARED_SUBSET}
     rows = []
-    for fold in folds:
+    for fold in poses:
         step = mean_step_length([p for f, p in poses.items() if f != fold])
         d = evaluate(poses[fold], constant_motion(len(poses[fold]), step)).to_dict()
         rows.append({"fold": fold, **{f"val_{k}": d[k] for k in ("t_rel", "r_rel", "ate", "rpe_trans", "rpe_rot")
@@ -73,14 +75,14 @@ def speed_figures(fold: Path, data: Path) -> dict[str, float]:
     """Speed ratio and correlation of the fold's last validated trajectory (empty without one)."""
     import numpy as np
 
+    from ramvo.baselines.classical import gt_step_lengths
     from ramvo.trajectory import read_kitti
 
     name = fold.name[4:]
     pred_file = fold / "val" / f"{name}.txt"
     if not pred_file.exists():
         return {}
-    steps = [np.linalg.norm(np.diff(read_kitti(f)[:, :3, 3], axis=0), axis=1)
-             for f in (data / "poses" / f"{name}.txt", pred_file)]
+    steps = [gt_step_lengths(read_kitti(f)) for f in (data / "poses" / f"{name}.txt", pred_file)]
     n = min(len(s) for s in steps)
     true, pred = steps[0][:n], steps[1][:n]
     return {"speed_ratio": float(pred.mean() / true.mean()), "speed_corr": float(np.corrcoef(true, pred)[0, 1])}
@@ -126,11 +128,11 @@ def main() -> None:
             lines.append(f"| **{recipe.name}** | **mean of {len(rows)}** | | | | " + mean_cells(rows) + " |"
                          + (" | |" if speed else ""))
     if args.data is not None:
-        rows = constant_rows(args.data, ["00", "02", "05", "07"])
+        rows = constant_rows(args.data)
         for row in rows:
             lines.append(f"| constant motion | {row['fold']} | | | | "
                          + " | ".join(f"{row[k]:.{d}f}" if k in row else "-" for k, _, d in KEYS) + " | | |")
-        lines.append("| **constant motion** | **mean of 4** | | | | " + mean_cells(rows) + " | | |")
+        lines.append(f"| **constant motion** | **mean of {len(rows)}** | | | | " + mean_cells(rows) + " | | |")
     table = "\n".join(lines) + "\n"
     with atomic_open(out / "loo.md") as f:
         f.write(table)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Leave-one-out recipe comparison on the shared real KITTI subset: each recipe is trained
 # four times, on three of 00, 02, 05, 07, and tested on the fourth (splits loo-00 ... loo-07),
-# every run with the same training CPU time, 1 thread a process. A recipe's figure is
-# the mean over the four held-out drives of its last epoch (no early stopping on them).
+# every run with the same training CPU time, 1 thread a process. A fold's figure is the
+# mean of its last three validated epochs (no epoch chosen by the held-out drive), a
+# recipe's the mean over its four folds.
 #
 #   bash scripts/run_loo.sh [CPU_SECONDS] [OUT] [RECIPE ...]
 #   # default 1200 s, runs/loo, recipes "anchored" and "anchored-step1"
@@ -24,10 +25,8 @@ recipe_args() {  # the config and overrides of a recipe
     case "$1" in
         anchored)       echo "--config anchored-256" ;;
         anchored-step1) echo "--config anchored-256 --set step_loss=1" ;;
-        anchored-skip)  echo "--config anchored-256 --set skip_augment=0.3" ;;
         anchored-step1-skip) echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
-        spread-step1)   echo "--config spread-8 --set hidden=256 --set step_loss=1 --set batch_size=16 --set lr=3e-4 --set flip_augment=true --set photometric_augment=0.1 --set val_every=1 --set num_workers=0" ;;
-        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-skip, anchored-step1-skip, spread-step1)" >&2; exit 2 ;;
+        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip)" >&2; exit 2 ;;
     esac
 }
 

@@ -145,7 +145,7 @@ class PairDataset(Dataset):
         # the motion from frame t to t+2 [len(seq) - 2, 6], for frame skipping
         self._skip_targets = [
             pose_to_vector(invert(s.poses[:-2]) @ s.poses[2:])
-            if self.has_targets and s.poses is not None and self.skip > 0 and len(s) > 2 else None
+            if self.has_targets and s.poses is not None and len(s) > 2 else None
             for s in self.sequences
         ]
         self._reversed_targets = [
@@ -182,9 +182,7 @@ class PairDataset(Dataset):
         if skipped:
             if not self.can_skip(index):
                 raise IndexError(f"pair {index} is the last of sequence {self.sequences[k].name}: no frame to skip to")
-            poses = self.sequences[k].poses
-            skip = self._skip_targets[k]
-            v = skip[t] if skip is not None else pose_to_vector(invert(poses[t]) @ poses[t + 2])
+            v = self._skip_targets[k][t]
             if reversed:
                 v = pose_to_vector(invert(vector_to_pose(v)))
         elif reversed:
