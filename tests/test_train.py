@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import re
+import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -178,16 +181,33 @@ def test_predict_gives_one_pose_per_frame_starting_at_identity(tiny_data, tiny_r
     np.testing.assert_allclose(streamed, pred.poses, atol=1e-6)
 
 
-def test_torchrun_two_cpu_processes(tiny_data, cache_dir, tmp_path):
-    out = tmp_path / "ddp"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29533",
+def _torchrun_train(tiny_data: Path, cache_dir: Path, out: Path) -> subprocess.CompletedProcess[str]:
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "ramvo", "train", "--config", "ppo-256", "--data", str(tiny_data), "--split", "synthetic",
            "--out", str(out), "--epochs", "1", "--cache", str(cache_dir), "--no-progress", "--device", "cpu"]
     for o in tiny_overrides():
         cmd += ["--set", o]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
+
+
+def _ranks_stderr(proc: subprocess.CompletedProcess[str]) -> str:
+    """The ranks' own messages: they come before torchrun's traceback, which would fill the tail."""
+    return proc.stderr[: proc.stderr.rfind("Traceback (most recent call last)")][-3000:]
+
+
+def test_torchrun_two_cpu_processes(tiny_data, cache_dir, tmp_path):
+    out = tmp_path / "ddp"
+    proc = _torchrun_train(tiny_data, cache_dir, out)
+    if proc.returncode != 0 and re.search(r"exitcode\s*:\s*-(?!15\b)\d+", proc.stderr):
+        # A rank killed by a signal (not SIGTERM, which torchrun sends to the others) crashed in
+        # native code: once, under a parallel suite, a rank died of SIGABRT in the gloo transport
+        # and could not be reproduced in 14 runs alone or under load. Report it and try once more;
+        # a Python error (exit 1) or a second crash fails the test.
+        warnings.warn(f"torchrun: a rank crashed, retrying once:\n{_ranks_stderr(proc)}", stacklevel=1)
+        shutil.rmtree(out, ignore_errors=True)
+        proc = _torchrun_train(tiny_data, cache_dir, out)
+    assert proc.returncode == 0, _ranks_stderr(proc) + "\n...\n" + proc.stderr[-1500:]
     state = load_checkpoint(out / "checkpoints" / "last.pt")
     # 2 training sequences of 12 frames = 22 pairs; each rank takes half in batches of 4 -> 3 steps
     assert state["step"] == 3 and state["epoch"] == 1
