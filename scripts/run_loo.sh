@@ -25,8 +25,11 @@ recipe_args() {  # the config and overrides of a recipe
     case "$1" in
         anchored)       echo "--config anchored-256" ;;
         anchored-step1) echo "--config anchored-256 --set step_loss=1" ;;
-        anchored-step1-skip) echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
-        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip)" >&2; exit 2 ;;
+        # measured at 2098d15, when skipped targets were z-scored by the one-frame statistics;
+        # since then both names run the same code (targets z-scored by the mixture's statistics)
+        anchored-step1-skip|anchored-step1-skipmix)
+                        echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
+        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix)" >&2; exit 2 ;;
     esac
 }
 

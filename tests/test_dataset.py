@@ -147,6 +147,34 @@ def test_frame_skip_pairs_t_with_t_plus_2_and_composes_the_motion(seqs: list[Cac
         PairDataset(seqs, image_stats, target_stats, skip=1.5)
 
 
+def test_frame_skip_target_statistics_are_those_of_the_drawn_mixture(seqs: list[CachedSequence]) -> None:
+    """With skip=p the targets are z-scored by the statistics of what training draws."""
+    p = 0.3
+    _, one = stats_from_sequences(seqs, stride=1)
+    _, mixed = stats_from_sequences(seqs, stride=1, skip=p)
+    ds = PairDataset(seqs, *stats_from_sequences(seqs, stride=1), skip=p)
+    # every pair's two outcomes with their probabilities (the last pair of a drive never skips)
+    values, weights = [], []
+    for i in range(len(ds)):
+        values.append(ds.raw_target(i))
+        weights.append(1 - p if ds.can_skip(i) else 1.0)
+        if ds.can_skip(i):
+            values.append(ds.raw_target(i, skipped=True))
+            weights.append(p)
+    v, w = np.array(values), np.array(weights)
+    mean = (w[:, None] * v).sum(0) / w.sum()
+    std = np.sqrt((w[:, None] * (v - mean) ** 2).sum(0) / w.sum())
+    np.testing.assert_allclose(mixed.mean, mean, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mixed.std, std, rtol=1e-12, atol=1e-12)
+    # the forward step (z) of the mixture is larger and wider than the one-frame step
+    assert mixed.mean[5] > one.mean[5] and mixed.std[5] > one.std[5]
+    # off, the statistics are the one-frame ones, bit for bit
+    _, off = stats_from_sequences(seqs, stride=1, skip=0.0)
+    assert np.array_equal(off.mean, one.mean) and np.array_equal(off.std, one.std)
+    with pytest.raises(DataError, match="probability"):
+        stats_from_sequences(seqs, skip=-0.1)
+
+
 def test_photometric_changes_each_frame_and_not_the_label(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs, stride=1)
     ds = PairDataset(seqs, image_stats, target_stats, photometric=0.2)

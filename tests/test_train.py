@@ -69,6 +69,13 @@ def test_training_pairs_get_the_configs_augmentations(tiny_data, cache_dir, tmp_
     ds = trainer.train_set
     assert (ds.skip, ds.photometric, ds.reverse, ds.flip) == (0.25, 0.1, True, cfg.flip_augment)
     assert all(v.skip == 0 and v.photometric == 0 and not v.reverse for v in trainer.val_sets.values())
+    # the targets are z-scored by the statistics of the mixture that training draws
+    from ramvo.data.dataset import stats_from_sequences
+
+    _, mixed = stats_from_sequences(trainer.train_seqs, skip=0.25)
+    _, one = stats_from_sequences(trainer.train_seqs)
+    assert np.array_equal(trainer.target_stats.mean, mixed.mean) and not np.array_equal(mixed.mean, one.mean)
+    assert all(v.target_stats is trainer.target_stats for v in trainer.val_sets.values())
 
 
 def _weights(path: Path) -> dict[str, torch.Tensor]:

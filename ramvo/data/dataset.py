@@ -40,7 +40,8 @@ instead of ``t`` and ``t+1``, with the exact composed motion ``T_t^-1 T_{t+2}``
 as its target: the same street driven twice as fast (or filmed at half the
 frame rate). It widens the range of speeds the model sees beyond those of the
 training drives; the last pair of a sequence never skips. Flips and reversal
-apply to the skipped pair as to any other.
+apply to the skipped pair as to any other. The target statistics are then those
+of the mixture of one- and two-frame motions (:func:`stats_from_sequences`).
 
 The draws of an item come in a fixed order (flip, reversal, photometric, skip),
 each only when its augmentation is on.
@@ -268,29 +269,42 @@ class PairDataset(Dataset):
 
 
 def stats_from_sequences(
-    sequences: Sequence[CachedSequence], stride: int = 10
+    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0
 ) -> tuple[ImageStats, TargetStats]:
     """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
 
-    Frames are read one at a time (a 256-bin histogram is accumulated), so the
-    caches are never loaded whole. Every sequence needs poses.
+    With frame skipping (``skip=p > 0``, as in :class:`PairDataset`) the target
+    statistics are those of the mixture that training draws from: each pair's
+    one-frame motion weighted ``1 - p``, its two-frame motion ``p`` (the last
+    pair of a sequence, which never skips, weighs 1). Frames are read one at a
+    time (a 256-bin histogram is accumulated), so the caches are never loaded
+    whole. Every sequence needs poses.
     """
     if not sequences:
         raise DataError("statistics need at least one training sequence")
     if stride < 1:
         raise DataError(f"stride must be at least 1, got {stride}")
+    if not 0.0 <= skip <= 1.0:
+        raise DataError(f"skip is a probability in [0, 1], got {skip}")
     hist = np.zeros(256, dtype=np.int64)
-    targets = []
+    targets, weights = [], []
     for seq in sequences:
         if seq.poses is None:
             raise DataError(f"sequence {seq.name} has no ground-truth poses ({seq.source}); it cannot be a training sequence")
         for t in range(0, len(seq), stride):
             hist += np.bincount(np.asarray(seq.frames[t]).ravel(), minlength=256)
-        targets.append(relative_targets(seq.poses))
+        one = relative_targets(seq.poses)
+        w = np.full(len(one), 1.0 - skip)
+        w[-1] = 1.0
+        targets.append(one)
+        weights.append(w)
+        if skip > 0 and len(seq) > 2:
+            targets.append(pose_to_vector(invert(seq.poses[:-2]) @ seq.poses[2:]))
+            weights.append(np.full(len(seq) - 2, skip))
     values = np.arange(256, dtype=np.float64)
     count = hist.sum()
     mean = float((hist * values).sum() / count)
     var = float((hist * (values - mean) ** 2).sum() / count)
     if var <= 0:
         raise DataError("the training frames are all one intensity; image statistics are undefined")
-    return ImageStats(mean=mean, std=var ** 0.5), TargetStats.from_vectors(np.concatenate(targets))
+    return ImageStats(mean=mean, std=var ** 0.5), TargetStats.from_vectors(np.concatenate(targets), np.concatenate(weights))

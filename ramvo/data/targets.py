@@ -54,13 +54,17 @@ class TargetStats:
             raise DataError("target statistics must be finite with positive stds")
 
     @classmethod
-    def from_vectors(cls, vectors: np.ndarray) -> "TargetStats":
-        """Statistics of targets ``[M, 6]``; a constant component keeps std 1."""
+    def from_vectors(cls, vectors: np.ndarray, weights: np.ndarray | None = None) -> "TargetStats":
+        """Statistics of targets ``[M, 6]``, each weighted by ``weights [M]`` if given (a
+        mixture of kinds of pair); a constant component keeps std 1."""
         v = np.asarray(vectors, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 6 or v.shape[0] == 0:
             raise DataError(f"target statistics need targets of shape [M>0, 6], got {list(v.shape)}")
-        mean = v.mean(axis=0)
-        std = v.std(axis=0)
+        w = np.ones(len(v)) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
+        if w.shape != (len(v),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise DataError(f"target weights must be {len(v)} finite non-negative numbers with a positive sum")
+        mean = np.average(v, axis=0, weights=w)
+        std = np.sqrt(np.average((v - mean) ** 2, axis=0, weights=w))
         flat = std < _MIN_STD
         if np.any(flat):
             names = ", ".join(n for n, f in zip(TARGET_NAMES, flat) if f)
