@@ -175,6 +175,29 @@ def test_frame_skip_target_statistics_are_those_of_the_drawn_mixture(seqs: list[
         stats_from_sequences(seqs, skip=-0.1)
 
 
+@pytest.mark.parametrize("skip", [0.0, 0.3])
+def test_time_reversal_target_statistics_are_those_of_the_drawn_mixture(seqs: list[CachedSequence], skip: float) -> None:
+    """With reverse, half the drawn pairs are played backwards: the statistics are those of both halves."""
+    _, mixed = stats_from_sequences(seqs, stride=1, skip=skip, reverse=True)
+    ds = PairDataset(seqs, *stats_from_sequences(seqs, stride=1), skip=skip, reverse=True)
+    values, weights = [], []
+    for i in range(len(ds)):
+        for backwards in (False, True):
+            values.append(ds.raw_target(i, reversed=backwards))
+            weights.append((1 - skip if ds.can_skip(i) else 1.0) / 2)
+            if ds.can_skip(i) and skip > 0:
+                values.append(ds.raw_target(i, reversed=backwards, skipped=True))
+                weights.append(skip / 2)
+    v, w = np.array(values), np.array(weights)
+    mean = (w[:, None] * v).sum(0) / w.sum()
+    np.testing.assert_allclose(mixed.mean, mean, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(mixed.std, np.sqrt((w[:, None] * (v - mean) ** 2).sum(0) / w.sum()), rtol=1e-10)
+    # the forward steps of the two halves cancel: the mean forward motion is about 0
+    assert abs(mixed.mean[5]) < 0.05 < stats_from_sequences(seqs, stride=1)[1].mean[5]
+    # a one-frame sequence has no pair to reverse; it is refused by the dataset, not here
+    stats_from_sequences([*seqs, _sequence("02", 1)], stride=1, reverse=True)
+
+
 def test_photometric_changes_each_frame_and_not_the_label(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs, stride=1)
     ds = PairDataset(seqs, image_stats, target_stats, photometric=0.2)

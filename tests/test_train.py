@@ -72,7 +72,7 @@ def test_training_pairs_get_the_configs_augmentations(tiny_data, cache_dir, tmp_
     # the targets are z-scored by the statistics of the mixture that training draws
     from ramvo.data.dataset import stats_from_sequences
 
-    _, mixed = stats_from_sequences(trainer.train_seqs, skip=0.25)
+    _, mixed = stats_from_sequences(trainer.train_seqs, skip=0.25, reverse=True)
     _, one = stats_from_sequences(trainer.train_seqs)
     assert np.array_equal(trainer.target_stats.mean, mixed.mean) and not np.array_equal(mixed.mean, one.mean)
     assert all(v.target_stats is trainer.target_stats for v in trainer.val_sets.values())

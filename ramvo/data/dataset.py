@@ -269,16 +269,19 @@ class PairDataset(Dataset):
 
 
 def stats_from_sequences(
-    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0
+    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0, reverse: bool = False
 ) -> tuple[ImageStats, TargetStats]:
     """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
 
-    With frame skipping (``skip=p > 0``, as in :class:`PairDataset`) the target
-    statistics are those of the mixture that training draws from: each pair's
-    one-frame motion weighted ``1 - p``, its two-frame motion ``p`` (the last
-    pair of a sequence, which never skips, weighs 1). Frames are read one at a
-    time (a 256-bin histogram is accumulated), so the caches are never loaded
-    whole. Every sequence needs poses.
+    With frame skipping (``skip=p > 0``) or time reversal (``reverse``), as in
+    :class:`PairDataset`, the target statistics are those of the mixture that training
+    draws: each pair's one-frame motion weighted ``1 - p`` and its two-frame motion ``p``
+    (the last pair of a sequence, which never skips, weighs 1), and with ``reverse`` each
+    of them and its inverse weighted 1/2 (a reversed pair's forward step is about the
+    negated one: its mean is about 0). Flips are left out: they only change the signs of
+    the small lateral components, so the statistics hardly move. Frames are read one at a
+    time (a 256-bin histogram is accumulated), so the caches are never loaded whole.
+    Every sequence needs poses.
     """
     if not sequences:
         raise DataError("statistics need at least one training sequence")
@@ -295,12 +298,16 @@ def stats_from_sequences(
             hist += np.bincount(np.asarray(seq.frames[t]).ravel(), minlength=256)
         one = relative_targets(seq.poses)
         w = np.full(len(one), 1.0 - skip)
-        w[-1] = 1.0
+        w[-1:] = 1.0  # the last pair never skips (a one-frame sequence has none; PairDataset refuses it)
         targets.append(one)
         weights.append(w)
         if skip > 0 and len(seq) > 2:
             targets.append(pose_to_vector(invert(seq.poses[:-2]) @ seq.poses[2:]))
             weights.append(np.full(len(seq) - 2, skip))
+    if reverse:  # (a one-frame sequence has no pair to invert)
+        weights = [w for part, w0 in zip(targets, weights) for w in ((w0 / 2, w0 / 2) if len(part) else (w0,))]
+        targets = [v for part in targets
+                   for v in ((part, pose_to_vector(invert(vector_to_pose(part)))) if len(part) else (part,))]
     values = np.arange(256, dtype=np.float64)
     count = hist.sum()
     mean = float((hist * values).sum() / count)

@@ -190,7 +190,9 @@ class Trainer:
         for s in self.train_seqs:
             if s.poses is None:
                 raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
-        self.image_stats, self.target_stats = stats_from_sequences(self.train_seqs, skip=self.cfg.skip_augment)
+        self.image_stats, self.target_stats = stats_from_sequences(
+            self.train_seqs, skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment
+        )
         self.camera, self.fps = training_camera(self.train_seqs)
         self.train_set = PairDataset(
             self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
