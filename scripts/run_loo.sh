@@ -10,7 +10,7 @@
 #
 # A recipe is a name from the table below; each runs in a process of its own, its folds
 # one after the other (FOLDS="00 02" runs only those, e.g. to share one recipe's folds
-# between two calls). Resumable: rerun the same command after an interruption. The
+# between two calls; each call logs to OUT/RECIPE/train-00-02.log). Resumable: rerun the same command after an interruption. The
 # table: .venv/bin/python scripts/loo_table.py OUT --data $RAMVO_KITTI
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,7 +29,9 @@ recipe_args() {  # the config and overrides of a recipe
         # since then both names run the same code (targets z-scored by the mixture's statistics)
         anchored-step1-skip|anchored-step1-skipmix)
                         echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
-        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix)" >&2; exit 2 ;;
+        anchored-step1-reverse) echo "--config anchored-256 --set step_loss=1 --set reverse_augment=true" ;;
+        *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
+                "anchored-step1-reverse)" >&2; exit 2 ;;
     esac
 }
 
@@ -53,7 +55,8 @@ pids=()
 for recipe in "${RECIPES[@]}"; do
     recipe_args "$recipe" > /dev/null
     mkdir -p "$OUT/$recipe"
-    run_recipe "$recipe" > "$OUT/$recipe/train.log" 2>&1 &
+    folds=${FOLDS:-00 02 05 07}
+    run_recipe "$recipe" > "$OUT/$recipe/train-${folds// /-}.log" 2>&1 &
     pids+=($!)
 done
 for pid in "${pids[@]}"; do wait "$pid"; done

@@ -1,0 +1,42 @@
+"""scripts/motion_probe.py: a run's training pairs predicted as they are, skipped, static and swapped."""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "motion_probe.py"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("motion_probe", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_four_ways_have_the_true_motions_and_the_models_predictions(tiny_run, tiny_data, cache_dir):
+    probe = _module().probe
+    r = probe(tiny_run, tiny_data, cache_dir=cache_dir)
+    assert list(r) == ["plain", "skipped", "static", "swapped"]
+    plain, skipped, static, swapped = (r[w][0] for w in r)
+    # the synthetic drives go forward: two frames apart is about twice the step, backwards its negation
+    assert plain > 0.1 and 1.8 * plain < skipped < 2.2 * plain
+    assert static == 0.0 and np.isclose(swapped, -plain, rtol=0.05)
+    # the predictions are the model's: repeatable and finite (the tiny model need not see motion)
+    again = probe(tiny_run / "checkpoints" / "last.pt", tiny_data, cache_dir=cache_dir)
+    assert again == r and all(np.isfinite(v[1]) for v in r.values())
+
+
+def test_cli_prints_one_row_a_run(tiny_run, tiny_data, cache_dir):
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(tiny_run), "--data", str(tiny_data),
+                           "--cache", str(cache_dir)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
+    assert len(rows) == 2 and str(tiny_run) in rows[1]
+    assert len(re.findall(r"[+-]\d+\.\d{3} / [+-]\d+\.\d{3}", rows[1])) == 4
