@@ -147,6 +147,9 @@ class RamvoConfig:
     skip_augment: float = 0.0
     """Probability that a training pair skips a frame: frames t and t+2, the target their exact
     composed motion (the same street twice as fast; widens the speeds seen in training; 0 = off)."""
+    static_augment: float = 0.0
+    """Probability that a training pair is one frame shown twice, the target the identity (what a
+    camera that does not move sees; asks the model to compare its two frames; 0 = off)."""
     val_every: int = 5
     """Validate every this many epochs."""
     seed: int = 0
@@ -200,7 +203,8 @@ class RamvoConfig:
                 fail(f"{key}={getattr(self, key)} must be >= 1")
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
-                    "photometric_augment", "budget_cpu_s", "step_loss", "skip_augment"):
+                    "photometric_augment", "budget_cpu_s", "step_loss", "skip_augment",
+                    "static_augment"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -240,6 +244,8 @@ class RamvoConfig:
                  "would blank the frame)")
         if self.skip_augment > 1:
             fail(f"skip_augment={self.skip_augment} is a probability: at most 1")
+        if self.static_augment > 1:
+            fail(f"static_augment={self.static_augment} is a probability: at most 1")
         if self.policy != "learned" and self.rl != "none":
             fail(f"policy {self.policy!r} has nothing to learn: set rl=none (or policy=learned)")
         if self.policy == "learned" and self.glimpses == 1 and self.first_location != "policy":

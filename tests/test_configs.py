@@ -128,6 +128,8 @@ def test_malformed_override():
     ({"photometric_augment": 1.0}, "photometric_augment"),
     ({"skip_augment": 1.5}, "skip_augment"),
     ({"skip_augment": -0.1}, "skip_augment"),
+    ({"static_augment": 1.5}, "static_augment"),
+    ({"static_augment": -0.1}, "static_augment"),
 ])
 def test_validation(changes, match):
     with pytest.raises(ConfigError, match=match):

@@ -198,6 +198,42 @@ def test_time_reversal_target_statistics_are_those_of_the_drawn_mixture(seqs: li
     stats_from_sequences([*seqs, _sequence("02", 1)], stride=1, reverse=True)
 
 
+def test_static_pair_is_one_frame_twice_with_the_identity_as_target(seqs: list[CachedSequence]) -> None:
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, flip=True, reverse=True, skip=0.5, static=0.25)
+    # pair 5 is frames 1, 2 of sequence 01: static, frame 1 twice, whatever else was drawn
+    for flipped, reversed, skipped in [(False, False, False), (True, True, True)]:
+        pair, target = ds.item(5, flipped, reversed, None, skipped, static=True)
+        assert torch.equal(pair[0], pair[1])
+        plain, _ = ds.item(5, flipped, reversed)
+        assert torch.equal(pair[0], plain[1] if reversed else plain[0])
+        np.testing.assert_allclose(target.numpy(), (-target_stats.mean / target_stats.std).astype(np.float32))
+        assert np.array_equal(ds.raw_target(5, flipped, reversed, skipped, static=True), np.zeros(6))
+    # photometric draws still differ between the two copies
+    photometric = np.array([[0.1, 0.0], [-0.1, 0.05]])
+    pair, _ = ds.item(5, photometric=photometric, static=True)
+    assert not torch.equal(pair[0], pair[1])
+    # drawn with probability static, last, and the batch draws what the items draw
+    torch.manual_seed(1)
+    drawn = [ds._draw()[4] for _ in range(400)]
+    assert 60 < sum(drawn) < 140
+    torch.manual_seed(7)
+    items = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+    torch.manual_seed(7)
+    pairs, targets = ds.batch(list(range(len(ds))))
+    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+    with pytest.raises(DataError, match="static is a probability"):
+        PairDataset(seqs, image_stats, target_stats, static=-0.5)
+    # the statistics of the mixture: the pairs weighted 1 - q, the identity q
+    _, mixed = stats_from_sequences(seqs, stride=1, skip=0.5, reverse=True, static=0.25)
+    _, moving = stats_from_sequences(seqs, stride=1, skip=0.5, reverse=True)
+    _, plain_stats = stats_from_sequences(seqs, stride=1)
+    np.testing.assert_allclose(mixed.mean, 0.75 * moving.mean, atol=1e-12)
+    np.testing.assert_allclose(mixed.std ** 2, 0.75 * (moving.std ** 2 + moving.mean ** 2) - mixed.mean ** 2, rtol=1e-10)
+    _, only_static = stats_from_sequences(seqs, stride=1, static=0.25)
+    np.testing.assert_allclose(only_static.mean, 0.75 * plain_stats.mean, atol=1e-12)
+
+
 def test_photometric_changes_each_frame_and_not_the_label(seqs: list[CachedSequence]) -> None:
     image_stats, target_stats = stats_from_sequences(seqs, stride=1)
     ds = PairDataset(seqs, image_stats, target_stats, photometric=0.2)

@@ -62,17 +62,18 @@ def test_training_pairs_get_the_configs_augmentations(tiny_data, cache_dir, tmp_
     from ramvo.train.trainer import Trainer
 
     cfg = get_config("ppo-256", [*tiny_overrides(), "skip_augment=0.25", "photometric_augment=0.1",
-                                 "reverse_augment=true"])
+                                 "reverse_augment=true", "static_augment=0.1"])
     trainer = Trainer(cfg, TrainOptions(data=tiny_data, split="synthetic", out=tmp_path / "run",
                                         cache_dir=cache_dir, progress=False, device="cpu"))
     trainer._load_data()
     ds = trainer.train_set
-    assert (ds.skip, ds.photometric, ds.reverse, ds.flip) == (0.25, 0.1, True, cfg.flip_augment)
-    assert all(v.skip == 0 and v.photometric == 0 and not v.reverse for v in trainer.val_sets.values())
+    assert (ds.skip, ds.photometric, ds.reverse, ds.flip, ds.static) == (0.25, 0.1, True, cfg.flip_augment, 0.1)
+    assert all(v.skip == 0 and v.photometric == 0 and not v.reverse and v.static == 0
+               for v in trainer.val_sets.values())
     # the targets are z-scored by the statistics of the mixture that training draws
     from ramvo.data.dataset import stats_from_sequences
 
-    _, mixed = stats_from_sequences(trainer.train_seqs, skip=0.25, reverse=True)
+    _, mixed = stats_from_sequences(trainer.train_seqs, skip=0.25, reverse=True, static=0.1)
     _, one = stats_from_sequences(trainer.train_seqs)
     assert np.array_equal(trainer.target_stats.mean, mixed.mean) and not np.array_equal(mixed.mean, one.mean)
     assert all(v.target_stats is trainer.target_stats for v in trainer.val_sets.values())

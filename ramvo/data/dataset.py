@@ -43,7 +43,14 @@ training drives; the last pair of a sequence never skips. Flips and reversal
 apply to the skipped pair as to any other. The target statistics are then those
 of the mixture of one- and two-frame motions (:func:`stats_from_sequences`).
 
-The draws of an item come in a fixed order (flip, reversal, photometric, skip),
+Static pairs
+------------
+With ``static=q > 0`` an item is, with probability ``q``, frame ``t`` shown twice with
+the identity as its target: what a camera that does not move sees. A model that
+recognises places instead of comparing its two frames predicts the drive's usual step
+for it; this pair asks it to look at the second frame.
+
+The draws of an item come in a fixed order (flip, reversal, photometric, skip, static),
 each only when its augmentation is on.
 """
 
@@ -104,6 +111,7 @@ class PairDataset(Dataset):
         reverse: play each item backwards with probability 1/2 (training augmentation).
         photometric: strength of the per-frame gain and offset (0 = off).
         skip: probability that an item skips a frame (frames ``t``, ``t+2``; 0 = off).
+        static: probability that an item is frame ``t`` twice, target the identity (0 = off).
     """
 
     def __init__(
@@ -115,6 +123,7 @@ class PairDataset(Dataset):
         reverse: bool = False,
         photometric: float = 0.0,
         skip: float = 0.0,
+        static: float = 0.0,
     ) -> None:
         if not sequences:
             raise DataError("a pair dataset needs at least one sequence")
@@ -127,6 +136,9 @@ class PairDataset(Dataset):
         self.skip = float(skip)
         if not 0.0 <= self.skip <= 1.0:
             raise DataError(f"skip is a probability in [0, 1], got {skip}")
+        self.static = float(static)
+        if not 0.0 <= self.static <= 1.0:
+            raise DataError(f"static is a probability in [0, 1], got {static}")
         self.has_targets = target_stats is not None
         for seq in self.sequences:
             if len(seq) < 2:
@@ -173,12 +185,12 @@ class PairDataset(Dataset):
         return t + 2 < len(self.sequences[k])
 
     def raw_target(self, index: int, flipped: bool = False, reversed: bool = False,
-                   skipped: bool = False) -> np.ndarray:
+                   skipped: bool = False, static: bool = False) -> np.ndarray:
         """Unnormalised target ``[6]`` float64 of pair ``index`` (zeros without targets); with
-        ``skipped`` the motion from frame ``t`` to ``t+2``."""
+        ``skipped`` the motion from frame ``t`` to ``t+2``, with ``static`` none (zeros)."""
         k, t = self.locate(index)
         raw = self._raw_targets[k]
-        if raw is None:
+        if raw is None or static:
             return np.zeros(6)
         if skipped:
             if not self.can_skip(index):
@@ -194,23 +206,29 @@ class PairDataset(Dataset):
         return v * FLIP_SIGNS if flipped else v.copy()
 
     def item(self, index: int, flipped: bool = False, reversed: bool = False,
-             photometric: np.ndarray | None = None, skipped: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+             photometric: np.ndarray | None = None, skipped: bool = False,
+             static: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Pair ``index``, mirrored if ``flipped``, backwards if ``reversed``, with per-frame
         ``photometric [2, 2]`` (gain - 1, offset) rows, frames ``t`` and ``t+2`` if ``skipped``
-        (and the pair is not its sequence's last): ``(float32 [2, H, W], float32 [6])``."""
+        (and the pair is not its sequence's last), frame ``t`` twice if ``static``:
+        ``(float32 [2, H, W], float32 [6])``."""
         k, t = self.locate(index)
         h, w = self.sequences[k].frames.shape[1:3]
         pair = np.empty((2, h, w), dtype=np.float32)
-        target = self._fill(index, flipped, reversed, photometric, pair, skipped=skipped)
+        target = self._fill(index, flipped, reversed, photometric, pair, skipped=skipped, static=static)
         return torch.from_numpy(pair), torch.from_numpy(target.astype(np.float32))
 
     def _fill(self, index: int, flipped: bool, reversed: bool, photometric: np.ndarray | None,
-              out: np.ndarray, scratch: np.ndarray | None = None, skipped: bool = False) -> np.ndarray:
+              out: np.ndarray, scratch: np.ndarray | None = None, skipped: bool = False,
+              static: bool = False) -> np.ndarray:
         """Write pair ``index`` (augmented) into ``out [2, H, W]``; return its (normalised) target."""
         k, t = self.locate(index)
         seq = self.sequences[k]
-        skipped = skipped and self.can_skip(index)
-        frames = seq.frames[t : t + 3 : 2] if skipped else seq.frames[t : t + 2]
+        skipped = skipped and self.can_skip(index) and not static
+        if static:
+            frames = seq.frames[[t, t]]
+        else:
+            frames = seq.frames[t : t + 3 : 2] if skipped else seq.frames[t : t + 2]
         if reversed:
             frames = frames[::-1]
         if flipped:
@@ -223,21 +241,22 @@ class PairDataset(Dataset):
             for f in range(2):
                 out[f] *= np.float32(1.0 + photometric[f, 0])
                 out[f] += np.float32(photometric[f, 1])
-        target = self.raw_target(index, flipped, reversed, skipped)
+        target = self.raw_target(index, flipped, reversed, skipped, static)
         return self.target_stats.normalize(target) if self.target_stats is not None else target
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         return self.item(index, *self._draw())
 
-    def _draw(self) -> tuple[bool, bool, np.ndarray | None, bool]:
-        """This item's augmentation: (flip, reverse, photometric ``[2, 2]`` or None, skip)."""
+    def _draw(self) -> tuple[bool, bool, np.ndarray | None, bool, bool]:
+        """This item's augmentation: (flip, reverse, photometric ``[2, 2]`` or None, skip, static)."""
         flipped = self.flip and bool(torch.rand(()) < 0.5)
         reversed = self.reverse and bool(torch.rand(()) < 0.5)
         photometric = None
         if self.photometric > 0:
             photometric = ((torch.rand(2, 2, dtype=torch.float64) * 2 - 1) * self.photometric).numpy()
         skipped = self.skip > 0 and bool(torch.rand(()) < self.skip)
-        return flipped, reversed, photometric, skipped
+        static = self.static > 0 and bool(torch.rand(()) < self.static)
+        return flipped, reversed, photometric, skipped, static
 
     def batch(self, indices: Sequence[int], out: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Items ``indices`` stacked: ``(float32 [B, 2, H, W], float32 [B, 6])``.
@@ -263,13 +282,14 @@ class PairDataset(Dataset):
             if seq.frames.shape[1:3] != (h, w):
                 raise DataError(f"sequence {seq.name} is cached at {seq.frames.shape[2]}x{seq.frames.shape[1]}, "
                                 f"not {w}x{h} like the rest of the batch; rebuild its cache")
-            flipped, reversed, photometric, skipped = aug
-            targets[b] = self._fill(index, flipped, reversed, photometric, pairs[b], scratch, skipped)
+            flipped, reversed, photometric, skipped, static = aug
+            targets[b] = self._fill(index, flipped, reversed, photometric, pairs[b], scratch, skipped, static)
         return torch.from_numpy(pairs), torch.from_numpy(targets)
 
 
 def stats_from_sequences(
-    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0, reverse: bool = False
+    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0, reverse: bool = False,
+    static: float = 0.0,
 ) -> tuple[ImageStats, TargetStats]:
     """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
 
@@ -278,7 +298,8 @@ def stats_from_sequences(
     draws: each pair's one-frame motion weighted ``1 - p`` and its two-frame motion ``p``
     (the last pair of a sequence, which never skips, weighs 1), and with ``reverse`` each
     of them and its inverse weighted 1/2 (a reversed pair's forward step is about the
-    negated one: its mean is about 0). Flips are left out: they only change the signs of
+    negated one: its mean is about 0), and with ``static=q`` all of them weighted ``1 - q``
+    beside the identity's zeros weighted ``q``. Flips are left out: they only change the signs of
     the small lateral components, so the statistics hardly move. Frames are read one at a
     time (a 256-bin histogram is accumulated), so the caches are never loaded whole.
     Every sequence needs poses.
@@ -287,8 +308,9 @@ def stats_from_sequences(
         raise DataError("statistics need at least one training sequence")
     if stride < 1:
         raise DataError(f"stride must be at least 1, got {stride}")
-    if not 0.0 <= skip <= 1.0:
-        raise DataError(f"skip is a probability in [0, 1], got {skip}")
+    for name, value in (("skip", skip), ("static", static)):
+        if not 0.0 <= value <= 1.0:
+            raise DataError(f"{name} is a probability in [0, 1], got {value}")
     hist = np.zeros(256, dtype=np.int64)
     targets, weights = [], []
     for seq in sequences:
@@ -314,4 +336,8 @@ def stats_from_sequences(
     var = float((hist * (values - mean) ** 2).sum() / count)
     if var <= 0:
         raise DataError("the training frames are all one intensity; image statistics are undefined")
-    return ImageStats(mean=mean, std=var ** 0.5), TargetStats.from_vectors(np.concatenate(targets), np.concatenate(weights))
+    vectors, w = np.concatenate(targets), np.concatenate(weights)
+    if static > 0:  # the identity's zeros, with its share of the total weight
+        vectors = np.concatenate([vectors, np.zeros((1, 6))])
+        w = np.concatenate([w * (1.0 - static), [static * w.sum()]])
+    return ImageStats(mean=mean, std=var ** 0.5), TargetStats.from_vectors(vectors, w)

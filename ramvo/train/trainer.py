@@ -191,13 +191,14 @@ class Trainer:
             if s.poses is None:
                 raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
         self.image_stats, self.target_stats = stats_from_sequences(
-            self.train_seqs, skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment
+            self.train_seqs, skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment,
+            static=self.cfg.static_augment,
         )
         self.camera, self.fps = training_camera(self.train_seqs)
         self.train_set = PairDataset(
             self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
             reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
-            skip=self.cfg.skip_augment,
+            skip=self.cfg.skip_augment, static=self.cfg.static_augment,
         )
         self.val_sets = {
             s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
