@@ -101,6 +101,19 @@ def test_time_reversal_swaps_the_frames_and_inverts_the_motion(seqs: list[Cached
     assert 60 < sum(drawn) < 140
 
 
+def _assert_drawn_and_batched(ds: PairDataset, field: int, draws: int, bounds: tuple[int, int]) -> None:
+    """Field ``field`` of the item draws comes up between ``bounds`` times in ``draws``, and
+    a batch draws what its items draw."""
+    torch.manual_seed(1)
+    drawn = [ds._draw()[field] for _ in range(draws)]
+    assert bounds[0] < sum(drawn) < bounds[1]
+    torch.manual_seed(7)
+    items = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
+    torch.manual_seed(7)
+    pairs, targets = ds.batch(list(range(len(ds))))
+    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+
+
 def test_frame_skip_pairs_t_with_t_plus_2_and_composes_the_motion(seqs: list[CachedSequence]) -> None:
     from ramvo.geometry import invert, pose_to_vector, vector_to_pose
 
@@ -128,14 +141,7 @@ def test_frame_skip_pairs_t_with_t_plus_2_and_composes_the_motion(seqs: list[Cac
     with pytest.raises(IndexError, match="no frame to skip to"):
         ds.raw_target(6, skipped=True)
     # drawn with probability skip, and the batch draws what the items draw
-    torch.manual_seed(1)
-    drawn = [ds._draw()[3] for _ in range(200)]
-    assert 60 < sum(drawn) < 140
-    torch.manual_seed(7)
-    items = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
-    torch.manual_seed(7)
-    pairs, targets = ds.batch(list(range(len(ds))))
-    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+    _assert_drawn_and_batched(ds, 3, 200, (60, 140))
     # off, nothing is drawn for it: the other augmentations' draws are those of before
     off = PairDataset(seqs, image_stats, target_stats, flip=True, reverse=True)
     torch.manual_seed(2)
@@ -214,14 +220,7 @@ def test_static_pair_is_one_frame_twice_with_the_identity_as_target(seqs: list[C
     pair, _ = ds.item(5, photometric=photometric, static=True)
     assert not torch.equal(pair[0], pair[1])
     # drawn with probability static, last, and the batch draws what the items draw
-    torch.manual_seed(1)
-    drawn = [ds._draw()[4] for _ in range(400)]
-    assert 60 < sum(drawn) < 140
-    torch.manual_seed(7)
-    items = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
-    torch.manual_seed(7)
-    pairs, targets = ds.batch(list(range(len(ds))))
-    assert torch.equal(pairs, items[0]) and torch.equal(targets, items[1])
+    _assert_drawn_and_batched(ds, 4, 400, (60, 140))
     with pytest.raises(DataError, match="static is a probability"):
         PairDataset(seqs, image_stats, target_stats, static=-0.5)
     # the statistics of the mixture: the pairs weighted 1 - q, the identity q
