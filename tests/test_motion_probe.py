@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+from conftest import tiny_overrides
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "motion_probe.py"
 
@@ -40,3 +42,17 @@ def test_cli_prints_one_row_a_run(tiny_run, tiny_data, cache_dir):
     rows = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
     assert len(rows) == 2 and str(tiny_run) in rows[1]
     assert len(re.findall(r"[+-]\d+\.\d{3} / [+-]\d+\.\d{3}", rows[1])) == 4
+
+
+def test_overfit_probe_trains_and_reports_the_plain_and_reversed_predictions(tiny_data, tmp_path):
+    script = SCRIPT.parent / "overfit_probe.py"
+    sets = [a for o in tiny_overrides() for a in ("--set", o)]
+    for kind in ("frames", "difference"):
+        proc = subprocess.run([sys.executable, str(script), "--data", str(tiny_data), "--seq", "00", "--pairs", "4",
+                               "--steps", "2", "--every", "1", "--input", kind, *sets],
+                              capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "RAMVO_CACHE": str(tmp_path / "cache")})
+        assert proc.returncode == 0, proc.stderr
+        rows = [line for line in proc.stdout.splitlines() if re.match(r"\| \d+ \|", line)]
+        assert [r.split("|")[1].strip() for r in rows] == ["1", "2"]
+        assert f"input {kind}" in proc.stdout and "mean predictor's loss" in proc.stdout
