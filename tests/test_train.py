@@ -102,6 +102,26 @@ def test_resume_is_bit_identical(tiny_data, cache_dir, tmp_path, rl):
         assert len(ma) == len(mb) == 1 and torch.equal(ma[0]["states"], mb[0]["states"])
 
 
+def test_resume_keeps_the_runs_own_statistics(tiny_data, cache_dir, tmp_path, caplog):
+    """A run resumed after its statistics would be computed otherwise (other data, or a
+    ramvo whose statistics changed) normalises as it began."""
+    cfg = _cfg("ppo-256", rl="none")
+    out = tmp_path / "run"
+    part = train(cfg, _opts(tiny_data, out, cache_dir, epochs=1))
+    state = load_checkpoint(part.last_checkpoint)
+    started = {k: dict(state[k]) for k in ("image_stats", "target_stats")}
+    state["target_stats"]["std"] = [2 * v for v in state["target_stats"]["std"]]
+    state["image_stats"]["mean"] += 1.0
+    save_checkpoint(part.last_checkpoint, state)
+    with caplog.at_level("WARNING"):
+        resumed = train(cfg, _opts(tiny_data, out, cache_dir, epochs=2, resume=True))
+    assert "keeping the run's own" in caplog.text
+    after = load_checkpoint(resumed.last_checkpoint)
+    assert after["epoch"] == 2
+    assert after["target_stats"] == state["target_stats"] != started["target_stats"]
+    assert after["image_stats"] == state["image_stats"] != started["image_stats"]
+
+
 def test_checkpoint_is_complete(tiny_run):
     state = load_checkpoint(tiny_run / "checkpoints" / "last.pt")
     for key in ("model", "opt_sup", "opt_rl", "ppo_memory", "config", "image_stats", "target_stats", "epoch",

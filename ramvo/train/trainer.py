@@ -46,9 +46,9 @@ from ..configs import RamvoConfig
 from ..data.cache import build_cache
 from ..data.camera import training_camera
 from ..data.dataset import PairDataset, stats_from_sequences
-from ..data.preprocess import PreprocessSettings
+from ..data.preprocess import ImageStats, PreprocessSettings
 from ..data.splits import get_split
-from ..data.targets import integrate_targets
+from ..data.targets import TargetStats, integrate_targets
 from ..device import resolve_device
 from ..errors import ConfigError, TrainError, first_line
 from ..fileio import atomic_open, check_output_dir
@@ -251,6 +251,7 @@ class Trainer:
                 f"--resume: the run in {self.run_dir} was started with another config (differs in: "
                 f"{', '.join(diff)}); resume with the same --config/--set or use another --out"
             )
+        self._keep_statistics(state)
         self.model.load_state_dict(state["model"])
         self.opt_sup.load_state_dict(state["opt_sup"])
         if self.opt_rl is not None and state.get("opt_rl") is not None:
@@ -267,6 +268,23 @@ class Trainer:
         self._epoch_cpu = float(state.get("epoch_cpu_seconds", 0.0))
         set_rng_state(state["rng"])
         log.info("resumed %s at epoch %d, batch %d", self.run_dir, self.epoch, self.batch)
+
+    def _keep_statistics(self, state: dict[str, Any]) -> None:
+        """A resumed run normalises as it began: the checkpoint's image and target statistics
+        replace those computed now, if they differ (other data, or a ramvo whose statistics
+        changed since the run started)."""
+        saved_image = ImageStats.from_dict(state["image_stats"])
+        saved_target = TargetStats.from_dict(state["target_stats"])
+        same = (saved_image.to_dict() == self.image_stats.to_dict()
+                and np.array_equal(saved_target.mean, self.target_stats.mean)
+                and np.array_equal(saved_target.std, self.target_stats.std))
+        if same:
+            return
+        log.warning("--resume: the data's statistics differ from those %s started with; "
+                    "keeping the run's own", self.run_dir)
+        self.image_stats, self.target_stats = saved_image, saved_target
+        for ds in [self.train_set, *self.val_sets.values()]:
+            ds.image_stats, ds.target_stats = saved_image, saved_target
 
     # ------------------------------------------------------------ checkpoints
     def state(self, rng: dict[str, Any] | None = None) -> dict[str, Any]:
