@@ -28,7 +28,6 @@ from ramvo.data.dataset import PairDataset
 from ramvo.data.preprocess import ImageStats, PreprocessSettings
 from ramvo.data.splits import get_split
 from ramvo.data.targets import TargetStats
-from ramvo.geometry import invert, pose_to_vector, vector_to_pose
 from ramvo.model.factory import build_model
 from ramvo.model.inference import infer_batch
 
@@ -37,16 +36,10 @@ FORWARD = 5  # z of (roll, pitch, yaw, x, y, z)
 
 
 def _pair_and_truth(ds: PairDataset, i: int, way: str) -> tuple[torch.Tensor, np.ndarray]:
-    if way == "plain":
-        pair, _ = ds.item(i)
-        return pair, ds.raw_target(i)
-    if way == "skipped":
-        pair, _ = ds.item(i, skipped=True)
-        return pair, ds.raw_target(i, skipped=True)
-    pair, _ = ds.item(i)
-    if way == "static":
-        return torch.stack([pair[0], pair[0]]), np.zeros(6)
-    return torch.stack([pair[1], pair[0]]), pose_to_vector(invert(vector_to_pose(ds.raw_target(i))))
+    """Pair ``i`` shown ``way``, and its true unnormalised target."""
+    flags = {"plain": {}, "skipped": {"skipped": True}, "static": {"static": True}, "swapped": {"reversed": True}}[way]
+    pair, _ = ds.item(i, **flags)
+    return pair, ds.raw_target(i, **flags)
 
 
 @torch.no_grad()

@@ -71,7 +71,6 @@ def main() -> None:
     # every pair both ways: the same images, opposite motions
     pairs, targets = zip(*[ds.item(i, reversed=r) for i in index for r in (False, True)])
     pairs_t, targets_t = torch.stack(pairs), torch.stack(targets)
-    std = target_stats.std[FORWARD]
     mean_loss = float(supervised_loss(torch.zeros_like(targets_t), targets_t, cfg.rot_weight)[0].mean())
     print(f"config {cfg.name} {' '.join(args.overrides)}, input {args.input}: {len(index)} pairs of {args.seq} and their reversals, "
           f"batch {cfg.batch_size}, lr {cfg.lr}; the mean predictor's loss {mean_loss:.3f}")
@@ -88,8 +87,8 @@ def main() -> None:
                 out, _ = infer_batch(model, pairs_t)
                 loss = float(supervised_loss(out.pose, targets_t, cfg.rot_weight)[0].mean())
             model.train()
-            z = out.pose[:, FORWARD].double().numpy() * std + target_stats.mean[FORWARD]
-            true = targets_t[0::2, FORWARD].double().numpy() * std + target_stats.mean[FORWARD]
+            z = target_stats.denormalize(out.pose.double().numpy())[:, FORWARD]
+            true = target_stats.denormalize(targets_t[0::2].double().numpy())[:, FORWARD]
             print(f"| {k} | {loss:.3f} | {true.mean():+.3f} / {z[0::2].mean():+.3f} / {z[1::2].mean():+.3f} "
                   f"| {time.monotonic() - t0:.0f} |", flush=True)
 

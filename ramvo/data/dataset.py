@@ -65,10 +65,9 @@ import torch
 from torch.utils.data import Dataset
 
 from ..errors import DataError
-from ..geometry import invert, pose_to_vector, vector_to_pose
 from .cache import CachedSequence
 from .preprocess import ImageStats, normalize
-from .targets import TargetStats, relative_targets
+from .targets import TargetStats, inverse_targets, relative_targets, skip_targets
 
 logger = logging.getLogger(__name__)
 
@@ -157,12 +156,12 @@ class PairDataset(Dataset):
         ]
         # the motion from frame t to t+2 [len(seq) - 2, 6], for frame skipping
         self._skip_targets = [
-            pose_to_vector(invert(s.poses[:-2]) @ s.poses[2:])
+            skip_targets(s.poses)
             if self.has_targets and s.poses is not None and len(s) > 2 else None
             for s in self.sequences
         ]
         self._reversed_targets = [
-            pose_to_vector(invert(vector_to_pose(raw))) if raw is not None and reverse else None
+            inverse_targets(raw) if raw is not None and reverse else None
             for raw in self._raw_targets
         ]
 
@@ -197,10 +196,10 @@ class PairDataset(Dataset):
                 raise IndexError(f"pair {index} is the last of sequence {self.sequences[k].name}: no frame to skip to")
             v = self._skip_targets[k][t]
             if reversed:
-                v = pose_to_vector(invert(vector_to_pose(v)))
+                v = inverse_targets(v)
         elif reversed:
             inverse = self._reversed_targets[k]
-            v = inverse[t] if inverse is not None else pose_to_vector(invert(vector_to_pose(raw[t])))
+            v = inverse[t] if inverse is not None else inverse_targets(raw[t])
         else:
             v = raw[t]
         return v * FLIP_SIGNS if flipped else v.copy()
@@ -324,12 +323,8 @@ def stats_from_sequences(
         targets.append(one)
         weights.append(w)
         if skip > 0 and len(seq) > 2:
-            targets.append(pose_to_vector(invert(seq.poses[:-2]) @ seq.poses[2:]))
+            targets.append(skip_targets(seq.poses))
             weights.append(np.full(len(seq) - 2, skip))
-    if reverse:  # (a one-frame sequence has no pair to invert)
-        weights = [w for part, w0 in zip(targets, weights) for w in ((w0 / 2, w0 / 2) if len(part) else (w0,))]
-        targets = [v for part in targets
-                   for v in ((part, pose_to_vector(invert(vector_to_pose(part)))) if len(part) else (part,))]
     values = np.arange(256, dtype=np.float64)
     count = hist.sum()
     mean = float((hist * values).sum() / count)
@@ -337,6 +332,8 @@ def stats_from_sequences(
     if var <= 0:
         raise DataError("the training frames are all one intensity; image statistics are undefined")
     vectors, w = np.concatenate(targets), np.concatenate(weights)
+    if reverse and len(vectors):  # each motion and its inverse, half the weight each
+        vectors, w = np.concatenate([vectors, inverse_targets(vectors)]), np.concatenate([w, w]) / 2
     if static > 0:  # the identity's zeros, with its share of the total weight
         vectors = np.concatenate([vectors, np.zeros((1, 6))])
         w = np.concatenate([w * (1.0 - static), [static * w.sum()]])

@@ -16,11 +16,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
-from ..geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
+from ..geometry import integrate, invert, pose_to_vector, relative_poses, vector_to_pose
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["TARGET_NAMES", "relative_targets", "integrate_targets", "TargetStats"]
+__all__ = ["TARGET_NAMES", "relative_targets", "skip_targets", "inverse_targets", "integrate_targets",
+           "TargetStats"]
 
 TARGET_NAMES: tuple[str, ...] = ("roll", "pitch", "yaw", "x", "y", "z")
 
@@ -31,6 +32,16 @@ _MIN_STD = 1e-8
 def relative_targets(poses: np.ndarray) -> np.ndarray:
     """Targets of an absolute trajectory: poses ``[N, 4, 4]`` -> ``[N-1, 6]`` float64."""
     return pose_to_vector(relative_poses(poses))
+
+
+def skip_targets(poses: np.ndarray) -> np.ndarray:
+    """Targets two frames apart, frame ``t`` to ``t+2``: poses ``[N, 4, 4]`` -> ``[N-2, 6]`` float64."""
+    return pose_to_vector(invert(poses[:-2]) @ poses[2:])
+
+
+def inverse_targets(vectors: np.ndarray) -> np.ndarray:
+    """The motions played backwards: targets ``[..., 6]`` -> the targets of their inverses."""
+    return pose_to_vector(invert(vector_to_pose(vectors)))
 
 
 def integrate_targets(vectors: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:

@@ -273,13 +273,11 @@ class Trainer:
         """A resumed run normalises as it began: the checkpoint's image and target statistics
         replace those computed now, if they differ (other data, or a ramvo whose statistics
         changed since the run started)."""
+        if (state["image_stats"] == self.image_stats.to_dict()
+                and state["target_stats"] == self.target_stats.to_dict()):
+            return
         saved_image = ImageStats.from_dict(state["image_stats"])
         saved_target = TargetStats.from_dict(state["target_stats"])
-        same = (saved_image.to_dict() == self.image_stats.to_dict()
-                and np.array_equal(saved_target.mean, self.target_stats.mean)
-                and np.array_equal(saved_target.std, self.target_stats.std))
-        if same:
-            return
         log.warning("--resume: the data's statistics differ from those %s started with; "
                     "keeping the run's own", self.run_dir)
         self.image_stats, self.target_stats = saved_image, saved_target
