@@ -30,8 +30,12 @@ recipe_args() {  # the config and overrides of a recipe
         anchored-step1-skip|anchored-step1-skipmix)
                         echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
         anchored-step1-reverse) echo "--config anchored-256 --set step_loss=1 --set reverse_augment=true" ;;
+        anchored-step1-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2" ;;
+        # fine-tuning from the synthetic pretraining (scripts/pretrain_synth.sh); PRETRAIN names its checkpoint
+        anchored-step1-pretrain)
+                        echo "--config anchored-256 --set step_loss=1 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/best.pt}" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
-                "anchored-step1-reverse)" >&2; exit 2 ;;
+                "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain)" >&2; exit 2 ;;
     esac
 }
 
@@ -41,9 +45,11 @@ run_recipe() {
     for fold in ${FOLDS:-00 02 05 07}; do
         local dir="$OUT/$recipe/loo-$fold" resume=""
         [ -f "$dir/checkpoints/last.pt" ] && resume=--resume
+        local init=$args
+        [ -n "$resume" ] && init=${args%%--init-from*}  # a resumed fold keeps its own weights
         [ -f "$dir/done" ] && continue
         # shellcheck disable=SC2086
-        env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $args --data "$KITTI" \
+        env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $init --data "$KITTI" \
             --split "loo-$fold" --out "$dir" --epochs 1000 --set budget_cpu_s="$BUDGET" \
             --no-progress $resume
         touch "$dir/done"
