@@ -143,6 +143,18 @@ def test_existing_run_needs_resume_and_same_config(tiny_data, cache_dir, tiny_ru
         train(cfg.replace(lr=0.5), _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
 
 
+def test_resume_may_extend_a_run_that_its_budget_ended(tiny_data, cache_dir, tmp_path):
+    """How long a run goes on is no part of what it trains: a resume may raise the budget."""
+    out = tmp_path / "run"
+    ended = train(_cfg(budget_cpu_s=1e-3), _opts(tiny_data, out, cache_dir, epochs=3))
+    assert [h["epoch"] for h in ended.history] == [1]  # the budget ends it after its first epoch
+    resumed = train(_cfg(budget_cpu_s=0.0), _opts(tiny_data, out, cache_dir, epochs=2, resume=True))
+    assert [h["epoch"] for h in resumed.history] == [1, 2]
+    assert load_checkpoint(resumed.last_checkpoint)["config"]["budget_cpu_s"] == 0.0
+    with pytest.raises(TrainError, match="differs in: lr"):  # what it trains must still match
+        train(_cfg(budget_cpu_s=0.0, lr=0.5), _opts(tiny_data, out, cache_dir, epochs=3, resume=True))
+
+
 def test_resume_a_run_saved_before_a_field_existed(tiny_data, cache_dir, tiny_run, tmp_path):
     """A field added later takes its default: older runs resume, and keep their names."""
     cfg = _cfg()

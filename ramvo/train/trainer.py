@@ -64,6 +64,10 @@ from .validate import predict_dataset
 
 log = logging.getLogger(__name__)
 
+RUN_LENGTH_FIELDS = ("epochs", "budget_cpu_s")
+"""Config fields that only say how long a run goes on: ``--resume`` accepts new values of them
+(a larger ``budget_cpu_s`` continues a run that its budget ended); every other field must match."""
+
 
 @dataclass
 class TrainOptions:
@@ -245,6 +249,11 @@ class Trainer:
             raise TrainError(f"--resume: the config saved in {self.ckpt_dir / 'last.pt'} is not valid here "
                              f"({exc}); use another --out") from None
         current = self.cfg.to_dict()
+        # how long a run goes on is not what it trains: a resume may extend it (or end it sooner)
+        lengths = {k: (saved_cfg[k], current[k]) for k in RUN_LENGTH_FIELDS if saved_cfg[k] != current[k]}
+        for k, (was, now) in lengths.items():
+            log.info("--resume: %s %s (the run started with %s)", k, now, was)
+            saved_cfg[k] = now
         if saved_cfg != current:
             diff = sorted(k for k in current if saved_cfg[k] != current[k])
             raise TrainError(
