@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
 # Synthetic pretraining: render streets along real ground-truth drives (04, 06, 09 train,
 # 10 validation; scripts/synth_gt_poses.sh), then train the leave-one-out recipe's model on
-# them. The leave-one-out recipe `anchored-step1-pretrain` (scripts/run_loo.sh) fine-tunes
-# from its best checkpoint (chosen on the synthetic validation drive 10).
+# them for EPOCHS epochs (185 updates and about 5.5 CPU-minutes each on a 2-core AMD EPYC).
+# The recipe `anchored-step1-pretrain` (scripts/run_loo.sh) and the bundled weights
+# (scripts/train_kitti_subset.sh) fine-tune from its last checkpoint; the checkpoint they
+# were measured with is that of 7 epochs and 100 batches (1,395 updates), where the run was
+# interrupted: the default, 8 epochs (1,480 updates), is the nearest whole number.
 #
-#   bash scripts/pretrain_synth.sh [CPU_SECONDS] [OUT]
-#   # default 2400 s and runs/pretrain-synth; rerun to resume (a larger CPU_SECONDS goes on)
+#   bash scripts/pretrain_synth.sh [EPOCHS] [OUT]
+#   # default 8 and runs/pretrain-synth; rerun to resume (a larger EPOCHS goes on)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BUDGET=${1:-2400}
+EPOCHS=${1:-8}
 OUT=${2:-runs/pretrain-synth}
 bash scripts/synth_gt_poses.sh runs/synth-gt > /dev/null
 resume=""
 [ -f "$OUT/checkpoints/last.pt" ] && resume=--resume
 env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config anchored-256 --set step_loss=1 \
-    --data runs/synth-gt --split synthetic --out "$OUT" --epochs 1000 --set budget_cpu_s="$BUDGET" \
-    --no-progress $resume
+    --data runs/synth-gt --split synthetic --out "$OUT" --epochs "$EPOCHS" --no-progress $resume
