@@ -34,8 +34,13 @@ recipe_args() {  # the config and overrides of a recipe
         # fine-tuning from the synthetic pretraining (scripts/pretrain_synth.sh); PRETRAIN names its checkpoint
         anchored-step1-pretrain)
                         echo "--config anchored-256 --set step_loss=1 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
+        anchored-step1-pretrain-lr1e-4)
+                        echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
+        anchored-step1-pretrain-static)
+                        echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
-                "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain)" >&2; exit 2 ;;
+                "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain," \
+                "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static)" >&2; exit 2 ;;
     esac
 }
 
