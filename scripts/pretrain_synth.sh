@@ -10,12 +10,12 @@
 #   bash scripts/pretrain_synth.sh [EPOCHS] [OUT]
 #   # default 8 and runs/pretrain-synth; rerun to resume (a larger EPOCHS goes on)
 #   # POSES=DIR: the folder of the ground-truth poses 04.txt, 06.txt, 09.txt, 10.txt
-#   # (default ../shared/data/kitti-poses; KITTI's own poses/ folder has them)
+#   # (default $RAMVO_KITTI/poses: a full KITTI odometry root has them)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPOCHS=${1:-8}
 OUT=${2:-runs/pretrain-synth}
-bash scripts/synth_gt_poses.sh runs/synth-gt "${POSES:-../shared/data/kitti-poses}" > /dev/null
+bash scripts/synth_gt_poses.sh runs/synth-gt "${POSES:-}" > /dev/null
 resume=""
 [ -f "$OUT/checkpoints/last.pt" ] && resume=--resume
 env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config anchored-256 --set step_loss=1 \

@@ -21,6 +21,10 @@ RECIPES=("$@")
 [ ${#RECIPES[@]} -gt 0 ] || RECIPES=(anchored anchored-step1)
 KITTI=${RAMVO_KITTI:-../shared/data/kitti}
 
+# the fine-tuning recipes start from the synthetic pretraining (scripts/pretrain_synth.sh);
+# PRETRAIN names its checkpoint
+INIT="--init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}"
+
 recipe_args() {  # the config and overrides of a recipe
     case "$1" in
         anchored)       echo "--config anchored-256" ;;
@@ -31,13 +35,9 @@ recipe_args() {  # the config and overrides of a recipe
                         echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
         anchored-step1-reverse) echo "--config anchored-256 --set step_loss=1 --set reverse_augment=true" ;;
         anchored-step1-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2" ;;
-        # fine-tuning from the synthetic pretraining (scripts/pretrain_synth.sh); PRETRAIN names its checkpoint
-        anchored-step1-pretrain)
-                        echo "--config anchored-256 --set step_loss=1 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
-        anchored-step1-pretrain-lr1e-4)
-                        echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
-        anchored-step1-pretrain-static)
-                        echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 --init-from ${PRETRAIN:-runs/pretrain-synth/checkpoints/last.pt}" ;;
+        anchored-step1-pretrain) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
+        anchored-step1-pretrain-lr1e-4) echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 $INIT" ;;
+        anchored-step1-pretrain-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
                 "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain," \
                 "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static)" >&2; exit 2 ;;
@@ -51,7 +51,7 @@ run_recipe() {
         local dir="$OUT/$recipe/loo-$fold" resume=""
         [ -f "$dir/checkpoints/last.pt" ] && resume=--resume
         local init=$args
-        [ -n "$resume" ] && init=${args%%--init-from*}  # a resumed fold keeps its own weights
+        [ -n "$resume" ] && init=${args%"$INIT"}  # a resumed fold keeps its own weights
         [ -f "$dir/done" ] && continue
         # shellcheck disable=SC2086
         env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $init --data "$KITTI" \

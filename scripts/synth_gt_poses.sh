@@ -7,13 +7,17 @@
 # pretrains on the motion of its held-out drive, and no test drive of the paper (03, 07) is used.
 #
 #   bash scripts/synth_gt_poses.sh [OUT] [POSES_DIR]
-#   # default runs/synth-gt and ../shared/data/kitti-poses; 4,164 frames
+#   # default runs/synth-gt and $RAMVO_KITTI/poses; 4,164 frames
 #
 # Resumable: a sequence already written whole is skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/synth-gt}
-POSES=${2:-../shared/data/kitti-poses}
+POSES=${2:-${RAMVO_KITTI:+$RAMVO_KITTI/poses}}
+for seq in 04 06 09 10; do
+    [ -f "$POSES/$seq.txt" ] || { echo "synth_gt_poses.sh: no ground-truth poses $seq.txt in '$POSES':" \
+        "give the folder of 04.txt, 06.txt, 09.txt and 10.txt (KITTI's poses/) as the second argument or in \$RAMVO_KITTI/poses" >&2; exit 2; }
+done
 for seq in 04 06 09 10; do
     frames=$(grep -c . "$POSES/$seq.txt")
     have=$(ls "$OUT/sequences/$seq/image_0" 2>/dev/null | grep -c . || true)
