@@ -7,16 +7,24 @@
 # were measured with is that of 7 epochs and 100 batches (1,395 updates), where the run was
 # interrupted: the default, 8 epochs (1,480 updates), is the nearest whole number.
 #
-#   bash scripts/pretrain_synth.sh [EPOCHS] [OUT]
+#   bash scripts/pretrain_synth.sh [EPOCHS] [OUT] [--set key=value ...]
 #   # default 8 and runs/pretrain-synth; rerun to resume (a larger EPOCHS goes on)
 #   # POSES=DIR: the folder of the ground-truth poses 04.txt, 06.txt, 09.txt, 10.txt
 #   # (default $RAMVO_KITTI/poses: a full KITTI odometry root has them)
+#   # CONFIG=NAME: another config (default anchored-256, with step_loss=1); the arguments
+#   # after OUT are passed to `ramvo train`, e.g. the Table II rows' own pretraining:
+#   CONFIG=random-8 bash scripts/pretrain_synth.sh 8 runs/pretrain-synth-random-8 --set hidden=256 \
+#       --set batch_size=16 --set lr=3e-4 --set flip_augment=true --set photometric_augment=0.1 \
+#       --set num_workers=0 --set val_every=1
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPOCHS=${1:-8}
 OUT=${2:-runs/pretrain-synth}
+CONFIG=${CONFIG:-anchored-256}
+shift $(( $# < 2 ? $# : 2 ))
 bash scripts/synth_gt_poses.sh runs/synth-gt "${POSES:-}" > /dev/null
 resume=""
 [ -f "$OUT/checkpoints/last.pt" ] && resume=--resume
-env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config anchored-256 --set step_loss=1 \
-    --data runs/synth-gt --split synthetic --out "$OUT" --epochs "$EPOCHS" --no-progress $resume
+env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config "$CONFIG" \
+    --set step_loss=1 --data runs/synth-gt --split synthetic --out "$OUT" --epochs "$EPOCHS" --no-progress \
+    $resume "$@"

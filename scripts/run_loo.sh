@@ -38,9 +38,20 @@ recipe_args() {  # the config and overrides of a recipe
         anchored-step1-pretrain) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
         anchored-step1-pretrain-lr1e-4) echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 $INIT" ;;
         anchored-step1-pretrain-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
+        # the fine-tuning also trains on the synthetic street along 04 (270 pairs at 1.46 m a
+        # frame, where the real training excerpts go 0.57-1.19): scripts/mix_root.sh
+        anchored-step1-pretrain-mix04) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
                 "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain," \
-                "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static)" >&2; exit 2 ;;
+                "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static," \
+                "anchored-step1-pretrain-mix04)" >&2; exit 2 ;;
+    esac
+}
+
+recipe_data() {  # "ROOT SPLIT" of a recipe's fold $2
+    case "$1" in
+        *-mix04) echo "runs/mix-root train=$(echo 00 02 05 07 | tr ' ' '\n' | grep -v "^$2\$" | paste -sd,),s04:val=$2" ;;
+        *) echo "$KITTI loo-$2" ;;
     esac
 }
 
@@ -53,15 +64,18 @@ run_recipe() {
         local init=$args
         [ -n "$resume" ] && init=${args%"$INIT"}  # a resumed fold keeps its own weights
         [ -f "$dir/done" ] && continue
+        local data split
+        read -r data split <<< "$(recipe_data "$recipe" "$fold")"
         # shellcheck disable=SC2086
-        env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $init --data "$KITTI" \
-            --split "loo-$fold" --out "$dir" --epochs 1000 --set budget_cpu_s="$BUDGET" \
+        env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $init --data "$data" \
+            --split "$split" --out "$dir" --epochs 1000 --set budget_cpu_s="$BUDGET" \
             --no-progress $resume
         touch "$dir/done"
     done
 }
 
 mkdir -p "$OUT"
+case " ${RECIPES[*]} " in *-mix04\ *) bash scripts/mix_root.sh runs/mix-root "$KITTI" runs/synth-gt ;; esac
 pids=()
 for recipe in "${RECIPES[@]}"; do
     recipe_args "$recipe" > /dev/null

@@ -40,7 +40,11 @@ def test_no_budget_trains_every_epoch(tiny_data: Path, cache_dir: Path, tmp_path
     xs, ys = compute_curve(res.history, "val_rpe_trans")
     assert len(xs) == 1 and xs[0] * 60 == pytest.approx(sum(r["cpu_seconds"] for r in res.history))
     assert ys == [res.history[1]["val_rpe_trans"]]
-    png = plot_compute({"tiny": [tmp_path / "run"], "again": [tmp_path / "run"]}, tmp_path / "compute.png")
+    # a fine-tuned run's curve starts after the pretraining it came from
+    shifted, _ = compute_curve(res.history, "val_rpe_trans", start_minutes=5.0)
+    assert shifted == [pytest.approx(xs[0] + 5.0)]
+    png = plot_compute({"tiny": [tmp_path / "run"], "again": [tmp_path / "run"]}, tmp_path / "compute.png",
+                       start_minutes={"again": 5.0})
     assert png.stat().st_size > 10_000
     with pytest.raises(PlotError, match="no runs"):
         plot_compute({"tiny": []}, tmp_path / "none.png")

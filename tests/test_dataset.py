@@ -398,7 +398,7 @@ def test_split_presets() -> None:
 
 def test_split_errors(tmp_path: Path) -> None:
     with pytest.raises(DataError, match="unknown split 'nope'; choose one of paper, shared-subset, loo-00, "
-                                        "loo-02, loo-05, loo-07, synthetic"):
+                                        "loo-02, loo-05, loo-07, synthetic, or write one out"):
         get_split("nope")
     with pytest.raises(DataError, match="give its root"):
         get_split("synthetic")
@@ -407,6 +407,23 @@ def test_split_errors(tmp_path: Path) -> None:
         get_split("synthetic", tmp_path)
     with pytest.raises(DataError, match=r"needs sequence\(s\) 02, 05, 07, missing in .*sequences"):
         get_split("shared-subset", tmp_path)
+
+
+def test_split_written_out(tmp_path: Path) -> None:
+    split = get_split("train=00, 02,05:val=07")
+    assert (split.train, split.val, split.test) == (["00", "02", "05"], ["07"], ["07"])
+    split = get_split("val=05:train=00,04:test=07,05")
+    assert (split.train, split.val, split.test) == (["00", "04"], ["05"], ["07", "05"])
+    for text, words in (("train=00", "needs train=... and val=..."), ("train=00:val=", "is not one of"),
+                        ("train=00:vla=02", "'vla=02' is not one of"), ("train=00:val=02:val=03", "'val=03'"),
+                        ("train=00,02:val=02", r"sequence\(s\) 02 both train and validate")):
+        with pytest.raises(DataError, match=words):
+            get_split(text)
+    for name in ("00", "04"):
+        make_kitti(tmp_path, name, n=2)
+    assert get_split("train=00:val=04", tmp_path).train == ["00"]
+    with pytest.raises(DataError, match=r"needs sequence\(s\) 07, missing in"):
+        get_split("train=00,04:val=07", tmp_path)
 
 
 def test_synthetic_split_from_folder(tmp_path: Path) -> None:

@@ -242,3 +242,72 @@ def test_missing_data_folder(tmp_path, cache_dir):
 def test_cli_error_is_one_line(tmp_path, capsys):
     proc = run_main(capsys, "experiment", "--preset", "table9", "--data", tmp_path, "--out", tmp_path / "x")
     refused(proc, "experiment", "unknown experiment preset 'table9'")
+
+
+def test_init_from_starts_every_seed_from_the_checkpoint(tiny_data, cache_dir, tmp_path):
+    """``--init-from CONFIG=CKPT``: the runs of that config fine-tune the checkpoint's weights (lr 1e-12
+    keeps them), in folders of their own, and the report counts the checkpoint's CPU time."""
+    import torch
+
+    from ramvo.checkpoint import load_checkpoint
+    from ramvo.train.trainer import TrainOptions, checkpoint_cpu_seconds, train
+
+    pre = tmp_path / "pretrain"
+    train(get_config("random-8", OVERRIDES), TrainOptions(
+        data=tiny_data, split="synthetic", out=pre, epochs=1, cache_dir=cache_dir, progress=False,
+        device="cpu", max_batches_per_epoch=1))
+    ckpt = pre / "checkpoints" / "last.pt"
+    init = load_checkpoint(ckpt)
+    assert checkpoint_cpu_seconds(init) > 0
+    opts = _opts(tiny_data, tmp_path / "exp", cache_dir, "table2", seeds=2, configs=("random-8", "center-1"),
+                 overrides=(*OVERRIDES, "random-8:lr=1e-12"), init_from={"random-8": ckpt})
+    res = run_experiment(opts)
+    fine = [r for r in res.runs if r["config"] == "random-8"]
+    scratch = [r for r in res.runs if r["config"] == "center-1"]
+    assert len(fine) == 2 and all("-from-" in Path(r["run"]).name for r in fine)
+    assert all(r["init_from"] == str(ckpt) and r["init_cpu_seconds"] == checkpoint_cpu_seconds(init) for r in fine)
+    assert all(r["init_from"] is None and "-from-" not in Path(r["run"]).name for r in scratch)
+    for r in fine:  # lr 1e-12 (random-8 only): the fine-tuned weights are the checkpoint's
+        tuned = load_checkpoint(Path(r["run"]) / "checkpoints" / "last.pt")
+        assert tuned["config"]["lr"] == 1e-12
+        assert all(torch.allclose(v.float(), init["model"][k].float(), rtol=0, atol=1e-8)
+                   for k, v in tuned["model"].items())
+    centre = load_checkpoint(Path(scratch[0]["run"]) / "checkpoints" / "last.pt")
+    assert centre["config"]["lr"] == 1e-3  # the CONFIG:key=value override reached random-8 only
+    text = (tmp_path / "exp" / "results.md").read_text(encoding="utf-8")
+    assert f"every seed fine-tunes the weights of `{ckpt}`" in text
+    assert "of the pretraining it starts from" in text and "random-8:lr=1e-12" in text
+    # the same options again reuse both; without --init-from random-8 is a run of its own
+    again = run_experiment(opts)
+    assert {r["status"] for r in again.runs} == {"reused"}
+    plain = run_experiment(replace_opts(opts, init_from={}, seeds=1))
+    assert {r["config"]: r["status"] for r in plain.runs} == {"random-8": "trained", "center-1": "reused"}
+
+
+def replace_opts(opts: ExperimentOptions, **changes: object) -> ExperimentOptions:
+    from dataclasses import replace
+
+    return replace(opts, **changes)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"overrides": ("deepvo:lr=1",)}, "'deepvo' is not a config of this experiment"),
+        ({"overrides": ("center-1:seed=1",)}, "--seeds"),
+        ({"overrides": ("center-1:hiden=1",)}, "hiden"),
+        ({"init_from": {"deepvo": Path("x.pt")}}, "'deepvo' is not a config of experiment"),
+        ({"init_from": {"center-1": Path("missing.pt")}}, "no such checkpoint file"),
+    ],
+)
+def test_bad_per_config_options_fail_before_any_work(changes, words, tiny_data, cache_dir, tmp_path):
+    out = tmp_path / "exp"
+    with pytest.raises((ExperimentError, ConfigError), match=words):
+        run_experiment(_opts(tiny_data, out, cache_dir, "table2", **changes))
+    assert not out.exists()
+
+
+def test_cli_init_from_needs_config_and_checkpoint(tiny_data, tmp_path, capsys):
+    proc = run_main(capsys, "experiment", "--preset", "table2", "--data", tiny_data, "--out", tmp_path / "x",
+                    "--init-from", "runs/x.pt")
+    refused(proc, "experiment", "--init-from 'runs/x.pt' is not of the form CONFIG=CKPT")

@@ -1,6 +1,7 @@
 """``ramvo experiment``: run a paper table (configs x seeds) and write its results.
 
     ramvo experiment --preset table2 --data ROOT --seeds 3 --out DIR [--epochs E] [--set k=v]
+        [--set CONFIG:k=v] [--init-from CONFIG=CKPT]
 
 Runs are kept in ``DIR/runs`` under their config hash: calling the command again
 skips finished trainings, resumes unfinished ones and reuses cached evaluations.
@@ -25,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", required=True, metavar="NAME", help="experiment: " + ", ".join(PRESETS_HELP))
     p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout")
     p.add_argument("--split", default=None,
-                   help="paper, shared-subset or synthetic (default: paper for full KITTI, shared-subset "
+                   help="paper, shared-subset, loo-XX, synthetic or train=A,B:val=C (default: paper for full KITTI, shared-subset "
                         "for the project's KITTI excerpt, synthetic otherwise)")
     p.add_argument("--seeds", type=int, default=1, metavar="N",
                    help="train each config with seeds 0..N-1 (default 1)")
@@ -33,6 +34,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=None, help="epochs of every config (default: the config's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of every config (repeatable), e.g. --set batch_size=32")
+    p.add_argument("--init-from", dest="init_from", action="append", default=[], metavar="CONFIG=CKPT",
+                   help="start every run of CONFIG from the weights of CKPT (a .pt file or a bundled "
+                        "name), e.g. a pretraining; repeatable. `--set CONFIG:key=value` overrides one "
+                        "config's field")
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
                    help="only these configs of the preset (default: all), e.g. to run a table in parts")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
@@ -47,6 +52,16 @@ def run(args: argparse.Namespace) -> int:
 
     from ramvo.experiment import ExperimentOptions, run_experiment
 
+    from ramvo.errors import ExperimentError
+    from ramvo.predict import resolve_checkpoint
+
+    init_from = {}
+    for text in args.init_from:
+        name, sep, ckpt = text.partition("=")
+        if not sep or not name.strip() or not ckpt.strip():
+            raise ExperimentError(f"--init-from {text!r} is not of the form CONFIG=CKPT "
+                                  "(e.g. anchored-256=runs/pretrain/checkpoints/last.pt)")
+        init_from[name.strip()] = resolve_checkpoint(ckpt.strip())
     res = run_experiment(ExperimentOptions(
         preset=args.preset,
         data=Path(args.data),
@@ -56,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         epochs=args.epochs,
         overrides=tuple(args.overrides),
         configs=tuple(args.configs),
+        init_from=init_from,
         device=args.device,
         cache_dir=Path(args.cache) if args.cache else None,
         progress=not args.no_progress,

@@ -9,7 +9,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="config name (see `ramvo configs`)")
     p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout")
     p.add_argument("--split", default="paper", help="split preset: paper, shared-subset, loo-00/02/05/07 (leave one sequence of "
-                   "the shared subset out), synthetic (default paper)")
+                   "the shared subset out), synthetic, or one written out: train=00,02,05:val=07[:test=...] (default paper)")
     p.add_argument("--out", required=True, help="run folder (checkpoints, logs, TensorBoard)")
     p.add_argument("--epochs", type=int, default=None, help="override the config's number of epochs")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

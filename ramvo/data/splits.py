@@ -9,6 +9,9 @@
   chosen by the mean over the four folds, never by one drive.
 * ``synthetic``: derived from the folder: every sequence but the
   highest-numbered trains, the highest-numbered validates and tests.
+* ``train=A,B,...:val=C[:test=D,...]``: any other, written out (test defaults to the
+  validation sequences), e.g. ``train=00,02,04,06,09:val=05`` to train on real and
+  synthetic drives of one folder.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 from ..errors import DataError
 from .kitti import list_sequences
 
-__all__ = ["Split", "SPLITS", "get_split"]
+__all__ = ["Split", "SPLITS", "get_split", "parse_split"]
 
 
 @dataclass(frozen=True)
@@ -58,15 +61,39 @@ def _copy(split: Split) -> Split:
     return Split(split.name, list(split.train), list(split.val), list(split.test))
 
 
+def parse_split(text: str) -> Split:
+    """A split written out as ``train=A,B:val=C[:test=D]`` (test defaults to val)."""
+    parts: dict[str, list[str]] = {}
+    for part in text.split(":"):
+        key, sep, names = part.partition("=")
+        key = key.strip()
+        seqs = [n.strip() for n in names.split(",") if n.strip()]
+        if not sep or key not in ("train", "val", "test") or key in parts or not seqs:
+            raise DataError(f"split {text!r}: {part!r} is not one of train=A,B / val=C / test=D "
+                            "(e.g. train=00,02,05:val=07)")
+        parts[key] = seqs
+    if "train" not in parts or "val" not in parts:
+        raise DataError(f"split {text!r} needs train=... and val=... (e.g. train=00,02,05:val=07)")
+    overlap = sorted(set(parts["train"]) & set(parts["val"] + parts.get("test", [])))
+    if overlap:
+        raise DataError(f"split {text!r}: sequence(s) {', '.join(overlap)} both train and validate or test")
+    return Split(text, parts["train"], parts["val"], parts.get("test", list(parts["val"])))
+
+
 def get_split(name: str, root: str | Path | None = None) -> Split:
-    """The split ``name``; with ``root``, checked against the sequences found there.
+    """The split ``name`` (a preset or one written out, :func:`parse_split`); with ``root``,
+    checked against the sequences found there.
 
     Raises :class:`DataError` for an unknown name or a sequence of the split
     that the dataset folder lacks. ``synthetic`` needs ``root``.
     """
-    if name not in SPLITS:
-        raise DataError(f"unknown split {name!r}; choose one of {', '.join(SPLITS)}")
-    preset = SPLITS[name]
+    if "=" in name:
+        preset: Split | None = parse_split(name)
+    elif name not in SPLITS:
+        raise DataError(f"unknown split {name!r}; choose one of {', '.join(SPLITS)}, "
+                        "or write one out as train=A,B:val=C")
+    else:
+        preset = SPLITS[name]
     if root is None:
         if preset is None:
             raise DataError(f"split {name!r} is derived from a dataset folder; give its root")

@@ -189,7 +189,15 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
     if any(t["cpu_minutes"] > 0 for t in training.values()):
         lines.append("- training per run (mean over seeds; CPU time of every thread, training epochs only): "
                      + "; ".join(f"{label} {t['cpu_minutes']:.1f} CPU-min, {t['epochs']:.0f} epochs"
+                                 + (f" (after {t['init_cpu_minutes']:.1f} CPU-min of the pretraining it starts from)"
+                                    if t.get("init_cpu_minutes") else "")
                                  for label, t in training.items()) + ".")
+    for key, path in (info.get("init_from") or {}).items():
+        if key in preset.configs:
+            lines.append(f"- {preset.label(key)}: every seed fine-tunes the weights of `{path}` (`--init-from`).")
+    own = [o for o in info["overrides"] if ":" in o.partition("=")[0]]
+    if own:
+        lines.append(f"- overrides of one configuration each: {', '.join(own)}.")
     defining = [o for o in info["overrides"] if o.partition("=")[0].strip() in ROW_DEFINING]
     if defining:
         lines.append(f"- the overrides {', '.join(defining)} apply to every configuration: rows keep their "

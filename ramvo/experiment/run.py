@@ -3,6 +3,7 @@ predicted and evaluated, the baselines evaluated, the results written (see :mod:
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -28,7 +29,7 @@ from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
 from ..report import finite, plural
-from ..train.trainer import TrainOptions, budget_spent, cpu_seconds, train
+from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
 from .presets import ExperimentPreset, get_experiment
@@ -60,7 +61,12 @@ class ExperimentOptions:
     epochs: int | None = None
     """None: each config's own number of epochs."""
     overrides: tuple[str, ...] = ()
-    """``key=value`` config overrides applied to every configuration."""
+    """``key=value`` config overrides applied to every configuration, ``CONFIG:key=value`` to
+    that configuration only (e.g. ``deepvo-small:budget_cpu_s=3000``)."""
+    init_from: Mapping[str, Path] = field(default_factory=dict)
+    """Configuration -> checkpoint whose weights its runs start from (fine-tuning, e.g. from a
+    pretraining); each such run has a folder of its own, and the report counts the
+    checkpoint's own training CPU time beside the run's."""
     configs: tuple[str, ...] = ()
     """Only these configurations of the preset (default: all), e.g. to run a table in parts."""
     device: str = "auto"
@@ -96,10 +102,33 @@ class _Run:
     seed: int
     config: RamvoConfig
     folder: Path
+    init: Path | None = None
+    """The checkpoint the run starts from (``--init-from``), or None."""
+    init_cpu_seconds: float = 0.0
+    """The training CPU seconds of that checkpoint's own run."""
+
+
+def split_overrides(overrides: Sequence[str], configs: Sequence[str]) -> tuple[list[str], dict[str, list[str]]]:
+    """(the ``key=value`` overrides of every configuration, configuration -> its own ``CONFIG:key=value``
+    ones), the order of each kept; a prefix must name one of ``configs``."""
+    common: list[str] = []
+    own: dict[str, list[str]] = {}
+    for text in overrides:
+        head, sep, rest = text.partition(":")
+        if sep and "=" not in head:
+            name = head.strip()
+            if name not in configs:
+                raise ExperimentError(f"--set {text}: {name!r} is not a config of this experiment; "
+                                      f"its configs are {', '.join(configs)}")
+            own.setdefault(name, []).append(rest)
+        else:
+            common.append(text)
+    return common, own
 
 
 def _check_overrides(overrides: Sequence[str]) -> None:
-    for text in overrides:
+    for full in overrides:
+        text = full.partition(":")[2] if ":" in full.partition("=")[0] else full
         key, _ = parse_override(text)
         if key == "seed":
             raise ExperimentError(f"--set {text}: the seeds of an experiment come from --seeds N (seeds 0..N-1)")
@@ -107,17 +136,45 @@ def _check_overrides(overrides: Sequence[str]) -> None:
             raise ExperimentError(f"--set {text}: give the number of epochs with --epochs")
 
 
+def _init_source(name: str, path: Path) -> tuple[str, float]:
+    """(8 hex digits of the sha1 of the checkpoint ``path``, its run's training CPU seconds)."""
+    if not path.is_file():
+        raise ExperimentError(f"--init-from {name}={path}: no such checkpoint file")
+    digest = hashlib.sha1()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    try:
+        state = load_checkpoint(path)
+    except CheckpointError as exc:
+        raise ExperimentError(f"--init-from {name}={path}: {exc}") from None
+    return digest.hexdigest()[:8], checkpoint_cpu_seconds(state)
+
+
 def plan_runs(preset: ExperimentPreset, opts: ExperimentOptions, runs_dir: Path) -> list[_Run]:
-    """Every config x seed with its run folder, built (and checked) before any training."""
+    """Every config x seed with its run folder, built (and checked) before any training.
+
+    A run started from an ``init_from`` checkpoint is named after that file's content too
+    (``NAME-HASH-from-SHA``), so it never reuses a run trained from scratch or from another
+    checkpoint."""
+    every = get_experiment(preset.name).configs  # a run of some configs takes the options of all
+    unknown = [c for c in opts.init_from if c not in every]
+    if unknown:
+        raise ExperimentError(f"--init-from {unknown[0]}=...: {unknown[0]!r} is not a config of experiment "
+                              f"{preset.name!r}; its configs are {', '.join(every)}")
+    common, own = split_overrides(opts.overrides, every)
     runs = []
     for name in preset.configs:
-        base = get_config(name, (*preset.overrides, *opts.overrides))
+        base = get_config(name, (*preset.overrides, *common, *own.get(name, [])))
+        init = Path(opts.init_from[name]) if name in opts.init_from else None
+        digest, init_cpu = _init_source(name, init) if init is not None else ("", 0.0)
         for seed in range(opts.seeds):
             changes: dict[str, Any] = {"seed": seed}
             if opts.epochs is not None:
                 changes["epochs"] = opts.epochs
             cfg = base.replace(**changes)
-            runs.append(_Run(name, seed, cfg, runs_dir / f"{name}-{cfg.config_hash()}"))
+            folder = f"{name}-{cfg.config_hash()}" + (f"-from-{digest}" if init is not None else "")
+            runs.append(_Run(name, seed, cfg, runs_dir / folder, init, init_cpu))
     return runs
 
 
@@ -158,6 +215,7 @@ def _ensure_trained(run: _Run, opts: ExperimentOptions, split_name: str) -> str:
         data=opts.data, split=split_name, out=run.folder, epochs=None, resume=done is not None,
         device=opts.device, cache_dir=opts.cache_dir, progress=opts.progress,
         max_batches_per_epoch=opts.max_batches_per_epoch,
+        init_from=run.init if done is None else None,  # a resumed run has its own weights
     ))
     status = "resumed" if done is not None else "trained"
     log.info("%s seed %d: %s in %.0f s", run.key, run.seed, status, time.monotonic() - t0)
@@ -242,7 +300,8 @@ def _training_cost(preset: ExperimentPreset, run_log: Sequence[Mapping[str, Any]
         logs = [r for r in run_log if r["config"] == key]
         if logs:
             out[preset.label(key)] = {"epochs": float(np.mean([r["epochs"] for r in logs])),
-                                      "cpu_minutes": float(np.mean([r["cpu_seconds"] for r in logs])) / 60}
+                                      "cpu_minutes": float(np.mean([r["cpu_seconds"] for r in logs])) / 60,
+                                      "init_cpu_minutes": float(np.mean([r["init_cpu_seconds"] for r in logs])) / 60}
     return out
 
 
@@ -263,6 +322,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     if not split.test:
         raise ExperimentError(f"split {split.name!r} has no test sequence")
     _check_overrides(opts.overrides)
+    opts = replace(opts, init_from={k: Path(v) for k, v in opts.init_from.items()})
     runs_dir = Path(opts.out) / "runs"
     runs = plan_runs(preset, opts, runs_dir)
 
@@ -300,7 +360,9 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         history = read_history(run.folder)
         run_log.append({"config": run.key, "seed": run.seed, "run": str(run.folder),
                         "config_hash": run.config.config_hash(), "status": status,
-                        "epochs": len(history), "cpu_seconds": cpu_seconds(history)})
+                        "epochs": len(history), "cpu_seconds": cpu_seconds(history),
+                        "init_from": None if run.init is None else str(run.init),
+                        "init_cpu_seconds": run.init_cpu_seconds})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
     # the compute plot's reference lines: the baselines on the validation sequences as well
     val = [n for n in split.val if n in gt] if preset.compute_plot else []
@@ -324,6 +386,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         "epochs": opts.epochs,
         "overrides": [*preset.overrides, *opts.overrides],
         "training": _training_cost(preset, run_log),
+        "init_from": {k: str(v) for k, v in opts.init_from.items()},
         "validation_references": references,
         "constant_step_m": step,
         "configs": list(preset.configs),
@@ -333,8 +396,10 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
     if preset.compute_plot:
         by_config = {preset.label(k): [r.folder for r in runs if r.key == k] for k in preset.configs}
+        # a fine-tuned model's curve starts where the training of its --init-from checkpoint ended
+        starts = {preset.label(r.key): r.init_cpu_seconds / 60 for r in runs if r.init is not None}
         files["compute"] = plot_compute(by_config, out / "compute.png", title=preset.title,
-                                        references=references)
+                                        references=references, start_minutes=starts)
     write_csv(files["csv"], rows)
     seconds = time.monotonic() - t0
     write_json(files["json"], {**info, "rows": rows, "summary": summary, "per_sequence": per_sequence,
@@ -350,4 +415,5 @@ def _per_sequence(key: str, seed: int | None, sets: Mapping[str, list[str]],
             for s in SETS for name in sets[s]]
 
 
-__all__ = ["ExperimentOptions", "ExperimentResult", "default_split", "plan_runs", "run_experiment"]
+__all__ = ["ExperimentOptions", "ExperimentResult", "default_split", "plan_runs", "run_experiment",
+           "split_overrides"]

@@ -22,9 +22,11 @@ PANELS = (("val_rpe_trans", "validation RPE (m)"), ("val_rpe_rot", "validation R
           ("val_ate", "validation ATE (m)"))
 
 
-def compute_curve(history: Sequence[Mapping[str, Any]], key: str) -> tuple[list[float], list[float]]:
-    """(cumulative training CPU minutes, ``key``) at each epoch of ``history`` that has ``key``."""
-    xs, ys, spent = [], [], 0.0
+def compute_curve(history: Sequence[Mapping[str, Any]], key: str,
+                  start_minutes: float = 0.0) -> tuple[list[float], list[float]]:
+    """(cumulative training CPU minutes, ``key``) at each epoch of ``history`` that has ``key``;
+    the minutes count from ``start_minutes`` (e.g. those of the pretraining a run started from)."""
+    xs, ys, spent = [], [], start_minutes * 60.0
     for record in history:
         spent += float(record.get("cpu_seconds") or 0.0)
         value = record.get(key)
@@ -36,8 +38,12 @@ def compute_curve(history: Sequence[Mapping[str, Any]], key: str) -> tuple[list[
 
 def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str | os.PathLike[str],
                  title: str | None = None,
-                 references: Mapping[str, Mapping[str, float | None]] | None = None) -> Path:
+                 references: Mapping[str, Mapping[str, float | None]] | None = None,
+                 start_minutes: Mapping[str, float] | None = None) -> Path:
     """Draw the runs of each model (label -> run folders) against training CPU minutes.
+
+    ``start_minutes`` (label -> minutes) shifts a model's curves by the CPU time its runs had
+    before (the pretraining they were fine-tuned from), marked by a bar along the x axis.
 
     ``references`` (label -> panel key -> value) draws a dashed horizontal line per label, e.g.
     what constant motion scores on the validation sequence: the level a model must get under.
@@ -54,14 +60,19 @@ def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str 
     for ax, (key, name) in zip(axes, PANELS):
         for colour, (label, hs) in zip(COLOURS * 4, histories.items()):
             for i, history in enumerate(hs):
-                xs, ys = compute_curve(history, key)
+                xs, ys = compute_curve(history, key, (start_minutes or {}).get(label, 0.0))
                 if xs:
                     ax.plot(xs, ys, "-o", color=colour, ms=3, lw=1.2, alpha=0.8,
                             label=label if i == 0 else None)
+        for colour, label in zip(COLOURS * 4, histories):
+            start = (start_minutes or {}).get(label, 0.0)
+            if start > 0:
+                ax.axvspan(0, start, ymax=0.03, color=colour, alpha=0.6, lw=0)
         for style, (label, values) in zip(("--", ":", "-."), (references or {}).items()):
             if values.get(key) is not None:
                 ax.axhline(float(values[key]), color="0.35", ls=style, lw=1, label=label)
-        ax.set_xlabel("training CPU time (min, all threads)")
+        ax.set_xlabel("training CPU time (min, all threads" + (", pretraining included: bars)"
+                                                               if any((start_minutes or {}).values()) else ")"))
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)

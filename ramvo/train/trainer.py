@@ -35,7 +35,7 @@ import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 import torch
@@ -100,6 +100,13 @@ class TrainResult:
 def cpu_seconds(history: list[dict[str, Any]]) -> float:
     """CPU seconds spent in the training epochs of a run's history."""
     return sum(float(r.get("cpu_seconds", 0.0)) for r in history)
+
+
+def checkpoint_cpu_seconds(state: Mapping[str, Any]) -> float:
+    """Training CPU seconds a checkpoint's run had spent: its finished epochs, plus the batches of
+    the epoch it was saved in (a checkpoint saved by an interrupt)."""
+    partial = float(state.get("epoch_cpu_seconds", 0.0)) if int(state.get("batch", 0)) > 0 else 0.0
+    return cpu_seconds(list(state.get("history", []))) + partial
 
 
 def budget_spent(cfg: RamvoConfig, history: list[dict[str, Any]], pending: float = 0.0) -> bool:
