@@ -182,6 +182,7 @@ def test_unfinished_run_is_resumed(tiny_data, cache_dir, tmp_path):
     train(cfg, TrainOptions(data=tiny_data, split="synthetic", out=folder, epochs=1, cache_dir=cache_dir,
                             progress=False, device="cpu", max_batches_per_epoch=1))
     assert load_checkpoint(folder / "checkpoints" / "last.pt")["epoch"] == 1
+    assert load_checkpoint(folder / "checkpoints" / "last.pt")["config"]["epochs"] == 1  # --epochs is stored
     res = run_experiment(_opts(tiny_data, tmp_path, cache_dir, "reinforce-vs-ppo", epochs=2,
                                configs=("glimpses-8",)))
     assert [(r["config"], r["status"]) for r in res.runs] == [("glimpses-8", "resumed")]

@@ -125,15 +125,16 @@ class Trainer:
     """Trains one config on one split; see the module docstring."""
 
     def __init__(self, config: RamvoConfig, options: TrainOptions) -> None:
-        self.cfg = config
+        self.epochs = int(options.epochs if options.epochs is not None else config.epochs)
+        if self.epochs < 1:
+            raise TrainError(f"--epochs must be at least 1 (got {self.epochs})")
+        # --epochs is the run's config too: its config.json and checkpoints say how long it goes on
+        self.cfg = config if self.epochs == config.epochs else config.replace(epochs=self.epochs)
         self.opt = options
         self.device = resolve_device(options.device, TrainError)
         self.dist = D.setup(self.device)
         self.run_dir = Path(options.out)
         self.ckpt_dir = self.run_dir / "checkpoints"
-        self.epochs = int(options.epochs if options.epochs is not None else config.epochs)
-        if self.epochs < 1:
-            raise TrainError(f"--epochs must be at least 1 (got {self.epochs})")
         self.history: list[dict[str, Any]] = []
         self.epoch = 0
         self.batch = 0
