@@ -64,10 +64,9 @@ def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str 
                 if xs:
                     ax.plot(xs, ys, "-o", color=colour, ms=3, lw=1.2, alpha=0.8,
                             label=label if i == 0 else None)
-        for colour, label in zip(COLOURS * 4, histories):
-            start = (start_minutes or {}).get(label, 0.0)
-            if start > 0:
-                ax.axvspan(0, start, ymax=0.03, color=colour, alpha=0.6, lw=0)
+        shifted = [(colour, (start_minutes or {}).get(label, 0.0)) for colour, label in zip(COLOURS * 4, histories)]
+        for i, (colour, start) in enumerate(s for s in shifted if s[1] > 0):  # one bar a model, stacked
+            ax.axvspan(0, start, ymin=0.025 * i, ymax=0.025 * (i + 1), color=colour, alpha=0.7, lw=0)
         for style, (label, values) in zip(("--", ":", "-."), (references or {}).items()):
             if values.get(key) is not None:
                 ax.axhline(float(values[key]), color="0.35", ls=style, lw=1, label=label)
