@@ -20,8 +20,13 @@ OUT=${3:-runs/experiments/budget-pretrained}
 KITTI=${RAMVO_KITTI:-../shared/data/kitti}
 COMMON=(--set hidden=256 --set batch_size=16 --set lr=3e-4 --set flip_augment=true
         --set photometric_augment=0.1 --set num_workers=0)
-ANCHORED=${PRETRAIN_ANCHORED:-runs/pretrain-synth/checkpoints/last.pt}
-[ -f "$ANCHORED" ] || bash scripts/pretrain_synth.sh 8 runs/pretrain-synth
+if [ -z "${PRETRAIN_ANCHORED:-}" ]; then
+    bash scripts/pretrain_synth.sh 8 runs/pretrain-synth  # resumable: trains nothing once done
+    ANCHORED=runs/pretrain-synth/checkpoints/last.pt
+else
+    ANCHORED=$PRETRAIN_ANCHORED
+    [ -f "$ANCHORED" ] || { echo "run_budget_pretrained.sh: PRETRAIN_ANCHORED=$ANCHORED is not a file" >&2; exit 2; }
+fi
 for c in random-8 center-1; do
     CONFIG=$c bash scripts/pretrain_synth.sh 8 "runs/pretrain-synth-$c" "${COMMON[@]}" --set val_every=1
 done
