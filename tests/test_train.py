@@ -161,9 +161,10 @@ def test_resume_a_run_saved_before_a_field_existed(tiny_data, cache_dir, tiny_ru
     last = copy_run(tiny_run, tmp_path / "run") / "checkpoints" / "last.pt"
     state = torch.load(last, weights_only=True)
     assert state["config"]["precision"] == RamvoConfig().precision
+    saved = RamvoConfig.from_dict(dict(state["config"]))
     del state["config"]["precision"]  # as written by a version without the field
     torch.save(state, last)
-    assert RamvoConfig.from_dict(state["config"]).config_hash() == cfg.config_hash()
+    assert RamvoConfig.from_dict(state["config"]).config_hash() == saved.config_hash()
     resumed = train(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, epochs=2, resume=True))
     assert load_checkpoint(resumed.last_checkpoint)["epoch"] == 2
     state["config"]["depth"] = 3  # a field this version does not know
