@@ -50,9 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ramvo.experiment import ExperimentOptions, run_experiment
-
     from ramvo.errors import ExperimentError
+    from ramvo.experiment import ExperimentOptions, run_experiment
     from ramvo.predict import resolve_checkpoint
 
     init_from = {}

@@ -97,10 +97,18 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
 }
 
 
+def config_override(text: str) -> tuple[str | None, str]:
+    """(CONFIG, ``key=value``) of an override ``CONFIG:key=value`` that changes one configuration;
+    (None, ``text``) of one that changes every configuration."""
+    head, sep, rest = text.partition(":")
+    return (head.strip(), rest) if sep and "=" not in head else (None, text)
+
+
 def get_experiment(name: str) -> ExperimentPreset:
     if name not in EXPERIMENTS:
         raise ExperimentError(f"unknown experiment preset {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     return EXPERIMENTS[name]
 
 
-__all__ = ["BASELINES", "LABELS", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "get_experiment"]
+__all__ = ["BASELINES", "LABELS", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "config_override",
+           "get_experiment"]

@@ -15,7 +15,7 @@ from ..metrics import GAUSSIAN_COVERAGE
 from ..model.cost import data_fraction, param_counts
 from ..report import format_params, format_percent, markdown_table, plural
 from .evaluation import ALL_KEYS, METRICS, UNCERTAINTY_KEYS
-from .presets import ExperimentPreset
+from .presets import ExperimentPreset, config_override
 
 SETS = ("train", "test")
 """The sequence sets of a split that the tables report."""
@@ -195,7 +195,7 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
     for key, path in (info.get("init_from") or {}).items():
         if key in preset.configs:
             lines.append(f"- {preset.label(key)}: every seed fine-tunes the weights of `{path}` (`--init-from`).")
-    own = [o for o in info["overrides"] if ":" in o.partition("=")[0]]
+    own = [o for o in info["overrides"] if config_override(o)[0] is not None]
     if own:
         lines.append(f"- overrides of one configuration each: {', '.join(own)}.")
     defining = [o for o in info["overrides"] if o.partition("=")[0].strip() in ROW_DEFINING]

@@ -32,7 +32,7 @@ from ..report import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
-from .presets import ExperimentPreset, get_experiment
+from .presets import ExperimentPreset, config_override, get_experiment
 from .report import SETS, format_markdown, result_rows, summarise, write_csv
 
 log = logging.getLogger(__name__)
@@ -114,21 +114,20 @@ def split_overrides(overrides: Sequence[str], configs: Sequence[str]) -> tuple[l
     common: list[str] = []
     own: dict[str, list[str]] = {}
     for text in overrides:
-        head, sep, rest = text.partition(":")
-        if sep and "=" not in head:
-            name = head.strip()
-            if name not in configs:
-                raise ExperimentError(f"--set {text}: {name!r} is not a config of this experiment; "
-                                      f"its configs are {', '.join(configs)}")
-            own.setdefault(name, []).append(rest)
-        else:
+        name, change = config_override(text)
+        if name is None:
             common.append(text)
+        elif name in configs:
+            own.setdefault(name, []).append(change)
+        else:
+            raise ExperimentError(f"--set {text}: {name!r} is not a config of this experiment; "
+                                  f"its configs are {', '.join(configs)}")
     return common, own
 
 
 def _check_overrides(overrides: Sequence[str]) -> None:
     for full in overrides:
-        text = full.partition(":")[2] if ":" in full.partition("=")[0] else full
+        text = config_override(full)[1]
         key, _ = parse_override(text)
         if key == "seed":
             raise ExperimentError(f"--set {text}: the seeds of an experiment come from --seeds N (seeds 0..N-1)")
@@ -322,7 +321,6 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
     if not split.test:
         raise ExperimentError(f"split {split.name!r} has no test sequence")
     _check_overrides(opts.overrides)
-    opts = replace(opts, init_from={k: Path(v) for k, v in opts.init_from.items()})
     runs_dir = Path(opts.out) / "runs"
     runs = plan_runs(preset, opts, runs_dir)
 

@@ -56,22 +56,22 @@ def plot_compute(runs: Mapping[str, Sequence[str | os.PathLike[str]]], out: str 
     if not any(r.get("cpu_seconds") for hs in histories.values() for h in hs for r in h):
         raise PlotError("the runs' histories have no cpu_seconds; they were trained before "
                         "ramvo recorded training CPU time, so retrain them")
+    starts = {label: (start_minutes or {}).get(label, 0.0) for label in histories}
+    bars = [(colour, starts[label]) for colour, label in zip(COLOURS * 4, histories) if starts[label] > 0]
     fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 4), constrained_layout=True)
     for ax, (key, name) in zip(axes, PANELS):
         for colour, (label, hs) in zip(COLOURS * 4, histories.items()):
             for i, history in enumerate(hs):
-                xs, ys = compute_curve(history, key, (start_minutes or {}).get(label, 0.0))
+                xs, ys = compute_curve(history, key, starts[label])
                 if xs:
                     ax.plot(xs, ys, "-o", color=colour, ms=3, lw=1.2, alpha=0.8,
                             label=label if i == 0 else None)
-        shifted = [(colour, (start_minutes or {}).get(label, 0.0)) for colour, label in zip(COLOURS * 4, histories)]
-        for i, (colour, start) in enumerate(s for s in shifted if s[1] > 0):  # one bar a model, stacked
+        for i, (colour, start) in enumerate(bars):  # one bar a fine-tuned model, stacked
             ax.axvspan(0, start, ymin=0.025 * i, ymax=0.025 * (i + 1), color=colour, alpha=0.7, lw=0)
         for style, (label, values) in zip(("--", ":", "-."), (references or {}).items()):
             if values.get(key) is not None:
                 ax.axhline(float(values[key]), color="0.35", ls=style, lw=1, label=label)
-        ax.set_xlabel("training CPU time (min, all threads" + (", pretraining included: bars)"
-                                                               if any((start_minutes or {}).values()) else ")"))
+        ax.set_xlabel("training CPU time (min, all threads" + (", pretraining included: bars)" if bars else ")"))
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
