@@ -62,9 +62,10 @@ def test_budget_experiment_gives_each_model_the_same_cpu_budget(tiny_data: Path,
     assert [r["epochs"] for r in res.runs] == [1, 1, 1, 1]
     assert all(r["cpu_seconds"] > 0 for r in res.runs)
     assert res.files["compute"].stat().st_size > 10_000
-    # constant motion on the validation sequences: the reference line of the compute plot
+    # the baselines on the validation sequences: the reference lines of the compute plot
     refs = json.loads(res.files["json"].read_text())["validation_references"]
-    assert list(refs) == ["constant motion"] and refs["constant motion"]["val_rpe_trans"] > 0
-    assert "| constant motion |" in res.markdown
+    assert list(refs) == ["classical VO (GT scale)", "constant motion", "zero motion"]
+    assert all(refs[k]["val_rpe_trans"] > 0 for k in refs)
+    assert "| constant motion |" in res.markdown and "| classical VO (GT scale) |" in res.markdown
     assert "RAM-VO: 8 learned glimpses (anchored-256)" in res.markdown and "CPU-min, 1 epochs" in res.markdown
     assert {r["status"] for r in run_experiment(opts).runs} == {"reused"}

@@ -83,7 +83,7 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
         ExperimentPreset(
             "budget", "RAM-VO's glimpses against random and centred ones and against DeepVO (small) "
             "at equal training CPU time (budget_cpu_s each)",
-            ("anchored-256", "random-8", "center-1", "deepvo-small"), ("constant",),
+            ("anchored-256", "random-8", "center-1", "deepvo-small"), BASELINES,
             labels={"anchored-256": "RAM-VO: 8 learned glimpses (anchored-256)"},
             overrides=(f"budget_cpu_s={BUDGET_CPU_S}", "epochs=10000", "val_every=1"),
             compute_plot=True,
