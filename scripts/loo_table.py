@@ -95,6 +95,7 @@ def main() -> None:
     p.add_argument("--data", type=Path, default=None, help="KITTI root of the subset (poses/XX.txt): adds constant motion")
     args = p.parse_args()
     out = args.out or args.runs
+    out.mkdir(parents=True, exist_ok=True)
 
     from ramvo.fileio import atomic_open
     from ramvo.plots.compute import plot_compute
