@@ -38,6 +38,7 @@ recipe_args() {  # the config and overrides of a recipe
         anchored-step1-pretrain) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
         # the same, named after a longer pretraining (PRETRAIN=its checkpoint): 14 epochs
         anchored-step1-pretrain14) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
+        anchored-step1-pretrain14-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
         # the fine-tuning with 3 pairs in 10 spanning two frames (up to 2.2 m a frame: 02's 1.2 inside)
         anchored-step1-pretrain-skip) echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3 $INIT" ;;
         anchored-step1-pretrain-lr1e-4) echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 $INIT" ;;
@@ -46,7 +47,7 @@ recipe_args() {  # the config and overrides of a recipe
         # frame, where the real training excerpts go 0.57-1.19): scripts/mix_root.sh
         anchored-step1-pretrain-mix04) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
-                "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain, anchored-step1-pretrain14, anchored-step1-pretrain-skip," \
+                "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain, anchored-step1-pretrain14, anchored-step1-pretrain14-static, anchored-step1-pretrain-skip," \
                 "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static," \
                 "anchored-step1-pretrain-mix04)" >&2; exit 2 ;;
     esac
