@@ -10,7 +10,8 @@
 #
 # A recipe is a name from the table below; each runs in a process of its own, its folds
 # one after the other (FOLDS="00 02" runs only those, e.g. to share one recipe's folds
-# between two calls; each call logs to OUT/RECIPE/train-00-02.log). Resumable: rerun the same command after an interruption. The
+# between two calls; each call logs to OUT/RECIPE/train-00-02.log). SEED=S trains with seed S
+# (default: the config's, 0) into OUT/RECIPE-seedS. Resumable: rerun the same command after an interruption. The
 # table: .venv/bin/python scripts/loo_table.py OUT --data $RAMVO_KITTI
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -64,7 +65,7 @@ run_recipe() {
     local recipe=$1 args
     args=$(recipe_args "$recipe")
     for fold in ${FOLDS:-00 02 05 07}; do
-        local dir="$OUT/$recipe/loo-$fold" resume=""
+        local dir="$OUT/$recipe${SEED:+-seed$SEED}/loo-$fold" resume=""
         [ -f "$dir/checkpoints/last.pt" ] && resume=--resume
         local init=$args
         [ -n "$resume" ] && init=${args%"$INIT"}  # a resumed fold keeps its own weights
@@ -74,7 +75,7 @@ run_recipe() {
         # shellcheck disable=SC2086
         env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train $init --data "$data" \
             --split "$split" --out "$dir" --epochs 1000 --set budget_cpu_s="$BUDGET" \
-            --no-progress $resume
+            --no-progress ${SEED:+--set seed=$SEED} $resume
         touch "$dir/done"
     done
 }
@@ -84,9 +85,9 @@ case " ${RECIPES[*]} " in *-mix04\ *) bash scripts/mix_root.sh runs/mix-root "$K
 pids=()
 for recipe in "${RECIPES[@]}"; do
     recipe_args "$recipe" > /dev/null
-    mkdir -p "$OUT/$recipe"
+    mkdir -p "$OUT/$recipe${SEED:+-seed$SEED}"
     folds=${FOLDS:-00 02 05 07}
-    run_recipe "$recipe" > "$OUT/$recipe/train-${folds// /-}.log" 2>&1 &
+    run_recipe "$recipe" > "$OUT/$recipe${SEED:+-seed$SEED}/train-${folds// /-}.log" 2>&1 &
     pids+=($!)
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
