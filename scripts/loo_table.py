@@ -5,7 +5,9 @@
 Reads OUT/<recipe>/loo-XX/history.jsonl. A fold's figures are the mean of its last three
 validated epochs on the held-out drive XX (never its best epoch: choosing the epoch by the
 held-out drive would be choosing by the test figure). A recipe's figure is the mean over its
-folds (t_rel and r_rel over the drives long enough for them: "(n)" says how many). Writes
+folds (t_rel and r_rel over the drives long enough for them: "(n)" says how many); a recipe
+trained with several seeds (folders RECIPE-seedS beside RECIPE, from run_loo.sh with SEED=S)
+also gets a row over all its seeds' folds. Writes
 loo.md (the table) and loo.png (validation error against training CPU time, a line a fold)
 to --out and prints the table.
 
@@ -20,6 +22,7 @@ sees how fast the car moves, or predicts a typical step.
 from __future__ import annotations
 
 import argparse
+import re
 import statistics
 from pathlib import Path
 
@@ -42,6 +45,12 @@ def fold_row(history: list[dict]) -> dict[str, float]:
     row["cpu_min"] = sum(float(r.get("cpu_seconds") or 0.0) for r in history) / 60.0
     row["train_loss"] = float(last.get("loss", float("nan")))
     return row
+
+
+def seed_base(name: str) -> str:
+    """The recipe of a folder: ``RECIPE-seedS`` (``run_loo.sh`` with ``SEED=S``) is RECIPE's seed S,
+    ``RECIPE-seedS-6min`` its shorter runs; the folder without it is seed 0."""
+    return re.sub(r"-seed\d+(?=-\d+min$|$)", "", name)
 
 
 def mean_cells(rows: list[dict[str, float]]) -> str:
@@ -109,6 +118,7 @@ def main() -> None:
     lines = ["| recipe | held-out drive | epochs | CPU min | train loss | " + " | ".join(n for _, n, _ in KEYS) + " |"
              + extra, "|---|---|---|---|---|" + "---|" * (len(KEYS) + 2 * speed)]
     folders: dict[str, list[Path]] = {}
+    by_seed: dict[str, list[list[dict[str, float]]]] = {}  # recipe -> its seeds' fold rows
     for recipe in recipes:
         rows = []
         for fold in sorted(recipe.glob("loo-*")):
@@ -128,6 +138,12 @@ def main() -> None:
         if rows:
             lines.append(f"| **{recipe.name}** | **mean of {len(rows)}** | | | | " + mean_cells(rows) + " |"
                          + (" | |" if speed else ""))
+            by_seed.setdefault(seed_base(recipe.name), []).append(rows)
+    for base, seeds in by_seed.items():  # a recipe run with several seeds (run_loo.sh SEED=S): all its folds
+        if len(seeds) > 1:
+            rows = [row for seed in seeds for row in seed]
+            lines.append(f"| **{base}, {len(seeds)} seeds** | **mean of {len(rows)}** | | | | " + mean_cells(rows)
+                         + " |" + (" | |" if speed else ""))
     if args.data is not None:
         rows = constant_rows(args.data)
         for row in rows:

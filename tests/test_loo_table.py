@@ -39,6 +39,16 @@ def test_a_fold_is_the_mean_of_its_last_three_epochs_and_a_recipe_the_mean_of_it
     assert "**0.900**" in rows[("**b**", "**mean of 1**")]
 
 
+def test_a_recipe_with_several_seeds_gets_a_row_over_all_their_folds(tmp_path: Path):
+    _fold(tmp_path / "a-6min" / "loo-00", [0.2])
+    _fold(tmp_path / "a-seed1-6min" / "loo-00", [0.4])
+    _fold(tmp_path / "a-seed1-6min" / "loo-02", [0.6])
+    _fold(tmp_path / "ab-6min" / "loo-00", [0.9])  # another recipe, not a seed of a
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in _table(tmp_path).splitlines()}
+    assert "**0.400**" in rows[("**a-6min, 2 seeds**", "**mean of 3**")]  # (0.2 + 0.4 + 0.6) / 3
+    assert not any("ab-6min, " in key[0] for key in rows)
+
+
 @needs_kitti
 def test_constant_motion_rows_from_the_other_three_drives(tmp_path: Path):
     from ramvo.trajectory import read_kitti, write_kitti
