@@ -36,14 +36,13 @@ recipe_args() {  # the config and overrides of a recipe
                         echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3" ;;
         anchored-step1-reverse) echo "--config anchored-256 --set step_loss=1 --set reverse_augment=true" ;;
         anchored-step1-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2" ;;
-        anchored-step1-pretrain) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
-        # the same, named after a longer pretraining (PRETRAIN=its checkpoint): 14 epochs
-        anchored-step1-pretrain14) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
-        anchored-step1-pretrain14-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
+        # -pretrain14: the same recipe, named after a longer pretraining (PRETRAIN=its checkpoint, 14 epochs)
+        anchored-step1-pretrain|anchored-step1-pretrain14) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
         # the fine-tuning with 3 pairs in 10 spanning two frames (up to 2.2 m a frame: 02's 1.2 inside)
         anchored-step1-pretrain-skip) echo "--config anchored-256 --set step_loss=1 --set skip_augment=0.3 $INIT" ;;
         anchored-step1-pretrain-lr1e-4) echo "--config anchored-256 --set step_loss=1 --set lr=1e-4 $INIT" ;;
-        anchored-step1-pretrain-static) echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
+        anchored-step1-pretrain-static|anchored-step1-pretrain14-static)
+                        echo "--config anchored-256 --set step_loss=1 --set static_augment=0.2 $INIT" ;;
         # the fine-tuning also trains on the synthetic street along 04 (270 pairs at 1.46 m a
         # frame, where the real training excerpts go 0.57-1.19): scripts/mix_root.sh
         anchored-step1-pretrain-mix04) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
