@@ -2,10 +2,11 @@
 # Synthetic pretraining: render streets along real ground-truth drives (04, 06, 09 train,
 # 10 validation; scripts/synth_gt_poses.sh), then train the leave-one-out recipe's model on
 # them for EPOCHS epochs (185 updates and about 5.5 CPU-minutes each on a 2-core AMD EPYC).
-# The recipe `anchored-step1-pretrain` (scripts/run_loo.sh) and the bundled weights
-# (scripts/train_kitti_subset.sh) fine-tune from its last checkpoint; the checkpoint they
-# were measured with is that of 7 epochs and 100 batches (1,395 updates), where the run was
-# interrupted: the default, 8 epochs (1,480 updates), is the nearest whole number.
+# The bundled weights (scripts/train_kitti_subset.sh) and the recipes `anchored-step1-pretrain14*`
+# (scripts/run_loo.sh) fine-tune from the checkpoint of 14 epochs (2,590 updates); the recipes
+# `anchored-step1-pretrain*` were measured from that of 7 epochs and 100 batches (1,395 updates),
+# where the run was interrupted: the default, 8 epochs (1,480 updates), is the nearest whole
+# number. The run is deterministic: rerun from scratch, every epoch matches to all digits.
 #
 #   bash scripts/pretrain_synth.sh [EPOCHS] [OUT] [--set key=value ...]
 #   # default 8 and runs/pretrain-synth; rerun to resume (a larger EPOCHS goes on)
