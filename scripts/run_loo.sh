@@ -21,6 +21,7 @@ shift 2 2>/dev/null || shift $#
 RECIPES=("$@")
 [ ${#RECIPES[@]} -gt 0 ] || RECIPES=(anchored anchored-step1)
 KITTI=${RAMVO_KITTI:-../shared/data/kitti}
+SUFFIX=${SEED:+-seed$SEED}  # a recipe's folder: OUT/RECIPE$SUFFIX
 
 # the fine-tuning recipes start from the synthetic pretraining (scripts/pretrain_synth.sh);
 # PRETRAIN names its checkpoint
@@ -64,7 +65,7 @@ run_recipe() {
     local recipe=$1 args
     args=$(recipe_args "$recipe")
     for fold in ${FOLDS:-00 02 05 07}; do
-        local dir="$OUT/$recipe${SEED:+-seed$SEED}/loo-$fold" resume=""
+        local dir="$OUT/$recipe$SUFFIX/loo-$fold" resume=""
         [ -f "$dir/checkpoints/last.pt" ] && resume=--resume
         local init=$args
         [ -n "$resume" ] && init=${args%"$INIT"}  # a resumed fold keeps its own weights
@@ -84,9 +85,9 @@ case " ${RECIPES[*]} " in *-mix04\ *) bash scripts/mix_root.sh runs/mix-root "$K
 pids=()
 for recipe in "${RECIPES[@]}"; do
     recipe_args "$recipe" > /dev/null
-    mkdir -p "$OUT/$recipe${SEED:+-seed$SEED}"
+    mkdir -p "$OUT/$recipe$SUFFIX"
     folds=${FOLDS:-00 02 05 07}
-    run_recipe "$recipe" > "$OUT/$recipe${SEED:+-seed$SEED}/train-${folds// /-}.log" 2>&1 &
+    run_recipe "$recipe" > "$OUT/$recipe$SUFFIX/train-${folds// /-}.log" 2>&1 &
     pids+=($!)
 done
 for pid in "${pids[@]}"; do wait "$pid"; done

@@ -39,17 +39,20 @@ ANCHORED=(rl=ppo first_location=policy anchored=true std_init=0.03 std_min=0.01 
 learned() { case "$1" in glimpses-*|ppo-*) return 0 ;; *) return 1 ;; esac; }
 bundled() { case "$1" in glimpses-8|ppo-256) return 0 ;; *) return 1 ;; esac; }  # = anchored-256
 
-pretrain() {  # the pretraining checkpoint of a row
-    local row=$1 dir=runs/pretrain-synth-$1 args=()
+ckpt_of() {  # a row's pretraining checkpoint (once it is trained)
+    if bundled "$1"; then echo "${PRETRAIN_8:-runs/pretrain-synth/checkpoints/last.pt}"
+    else echo "runs/pretrain-synth-$1/checkpoints/last.pt"; fi
+}
+
+pretrain() {  # train a row's pretraining (resumable: nothing once it is done)
+    local row=$1 args=()
     if bundled "$row"; then
-        if [ -n "${PRETRAIN_8:-}" ]; then echo "$PRETRAIN_8"; return; fi
-        dir=runs/pretrain-synth
-        bash scripts/pretrain_synth.sh 8 "$dir" >&2
+        [ -n "${PRETRAIN_8:-}" ] || bash scripts/pretrain_synth.sh 8 runs/pretrain-synth
     else
         if learned "$row"; then for kv in "${ANCHORED[@]}"; do args+=(--set "$kv"); done; fi
-        CONFIG=$row bash scripts/pretrain_synth.sh 8 "$dir" "${COMMON[@]}" --set val_every=1 "${args[@]}" >&2
+        CONFIG=$row bash scripts/pretrain_synth.sh 8 "runs/pretrain-synth-$row" "${COMMON[@]}" \
+            --set val_every=1 "${args[@]}"
     fi
-    echo "$dir/checkpoints/last.pt"
 }
 
 experiment() {
@@ -66,13 +69,13 @@ experiment() {
 
 declare -A INIT  # the pretraining of each row, once it is done
 for row in "${ALL[@]}"; do
-    ckpt=runs/pretrain-synth-$row/checkpoints/last.pt
-    bundled "$row" && ckpt=${PRETRAIN_8:-runs/pretrain-synth/checkpoints/last.pt}
+    ckpt=$(ckpt_of "$row")
     [ -f "$ckpt" ] && INIT[$row]=$ckpt
 done
 mkdir -p "$OUT"
 for row in "${ROWS[@]}"; do
-    INIT[$row]=$(pretrain "$row")
+    pretrain "$row"
+    INIT[$row]=$(ckpt_of "$row")
     experiment --configs "$row" >> "$OUT/$row.log" 2>&1
 done
 # the table: every row must be trained (all of the preset's rows, once each is done)
