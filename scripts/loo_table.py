@@ -8,8 +8,8 @@ held-out drive would be choosing by the test figure). A recipe's figure is the m
 folds (t_rel and r_rel over the drives long enough for them: "(n)" says how many); a recipe
 trained with several seeds (folders RECIPE-seedS beside RECIPE, from run_loo.sh with SEED=S)
 also gets a row over all its seeds' folds. Writes
-loo.md (the table) and loo.png (validation error against training CPU time, a line a fold)
-to --out and prints the table.
+loo.md (the table) and loo.png (each recipe's figures, a dot a seed, and the held-out drives'
+validation RPE against training CPU time: ramvo.plots.loo) to --out and prints the table.
 
 With --data (the KITTI root the runs read), each held-out drive also gets the row of
 constant motion (the mean step of the three training drives, straight ahead), the level a
@@ -63,6 +63,12 @@ def mean_cells(rows: list[dict[str, float]]) -> str:
     return " | ".join(cells)
 
 
+def mean_figures(rows: list[dict[str, float]]) -> dict[str, float]:
+    """The mean of each figure over the rows that have it (a seed's folds, or constant motion's)."""
+    return {key: statistics.fmean(r[key] for r in rows if key in r) for key, _, _ in KEYS
+            if any(key in r for r in rows)}
+
+
 def constant_rows(data: Path) -> list[dict[str, float]]:
     """Constant motion's figures on each held-out drive, its step from the other three."""
     from ramvo.baselines.constant import constant_motion, mean_step_length
@@ -107,7 +113,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     from ramvo.fileio import atomic_open
-    from ramvo.plots.compute import plot_compute
+    from ramvo.plots.loo import plot_loo
     from ramvo.plots.training import read_history
 
     recipes = sorted(d for d in args.runs.iterdir() if d.is_dir() and any(d.glob("loo-*/history.jsonl")))
@@ -117,17 +123,18 @@ def main() -> None:
     extra = " speed ratio | speed corr |" if speed else ""
     lines = ["| recipe | held-out drive | epochs | CPU min | train loss | " + " | ".join(n for _, n, _ in KEYS) + " |"
              + extra, "|---|---|---|---|---|" + "---|" * (len(KEYS) + 2 * speed)]
-    folders: dict[str, list[Path]] = {}
+    curves: dict[str, dict[str, list[list[dict]]]] = {}  # recipe -> held-out drive -> its seeds' histories
     by_seed: dict[str, list[list[dict[str, float]]]] = {}  # recipe -> its seeds' fold rows
     for recipe in recipes:
         rows = []
         for fold in sorted(recipe.glob("loo-*")):
             if not (fold / "history.jsonl").exists():
                 continue
-            row = fold_row(read_history(fold))
+            history = read_history(fold)
+            row = fold_row(history)
             if not row:
                 continue
-            folders.setdefault(recipe.name, []).append(fold)
+            curves.setdefault(seed_base(recipe.name), {}).setdefault(fold.name[4:], []).append(history)
             rows.append(row)
             cells = " | ".join(f"{row[k]:.{d}f}" if k in row else "-" for k, _, d in KEYS) + " |"
             if speed:
@@ -144,8 +151,10 @@ def main() -> None:
             rows = [row for seed in seeds for row in seed]
             lines.append(f"| **{base}, {len(seeds)} seeds** | **mean of {len(rows)}** | | | | " + mean_cells(rows)
                          + " |" + (" | |" if speed else ""))
+    constant = None
     if args.data is not None:
         rows = constant_rows(args.data)
+        constant = mean_figures(rows)
         for row in rows:
             lines.append(f"| constant motion | {row['fold']} | | | | "
                          + " | ".join(f"{row[k]:.{d}f}" if k in row else "-" for k, _, d in KEYS) + " | | |")
@@ -153,8 +162,9 @@ def main() -> None:
     table = "\n".join(lines) + "\n"
     with atomic_open(out / "loo.md") as f:
         f.write(table)
-    plot_compute(folders, out / "loo.png", title="Leave one out: each line a held-out drive, "
-                 "validation error against training CPU time")
+    summary = {base: [mean_figures(rows) for rows in seeds] for base, seeds in by_seed.items()}
+    plot_loo(summary, curves, out / "loo.png", constant=constant,
+             title="Leave one out: train on three of 00, 02, 05, 07, validate on the fourth")
     print(table, end="")
     print(f"wrote {out / 'loo.md'} and {out / 'loo.png'}")
 

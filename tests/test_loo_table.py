@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import KITTI, needs_kitti
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "loo_table.py"
@@ -64,3 +65,19 @@ def test_constant_motion_rows_from_the_other_three_drives(tmp_path: Path):
     row = next(line for line in table.splitlines() if line.startswith("| constant motion | 07 |"))
     assert "| 14.33 | 0.401 | 1.725 |" in row
     assert "(3)" in next(line for line in table.splitlines() if "**constant motion**" in line)  # t_rel: 3 drives
+
+
+def test_the_loo_plot_names_seeds_and_missing_drives_and_refuses_no_recipe(tmp_path: Path):
+    from ramvo.errors import PlotError
+    from ramvo.plots.loo import _label, plot_loo
+
+    history = [{"epoch": 1, "cpu_seconds": 60.0, "val_rpe_trans": 0.3}, {"epoch": 2, "cpu_seconds": 60.0,
+                                                                          "val_rpe_trans": 0.2}]
+    summary = {"a": [{"val_rpe_trans": 0.2}, {"val_rpe_trans": 0.3}], "b": [{"val_rpe_trans": 0.4, "val_t_rel": 30.0}]}
+    curves = {"a": {"00": [history, history], "02": [history]}, "b": {"00": [history]}}
+    assert _label("a", summary, curves, 2) == "a (2 seeds)"
+    assert _label("b", summary, curves, 2) == "b (1 of 2 drives)"
+    png = plot_loo(summary, curves, tmp_path / "loo.png", constant={"val_rpe_trans": 0.35})
+    assert png.stat().st_size > 10_000
+    with pytest.raises(PlotError, match="no recipes"):
+        plot_loo({"a": []}, {}, tmp_path / "none.png")
