@@ -47,10 +47,13 @@ recipe_args() {  # the config and overrides of a recipe
         # the fine-tuning also trains on the synthetic street along 04 (270 pairs at 1.46 m a
         # frame, where the real training excerpts go 0.57-1.19): scripts/mix_root.sh
         anchored-step1-pretrain-mix04) echo "--config anchored-256 --set step_loss=1 $INIT" ;;
+        # the baseline in the same harness: DeepVO-small from scratch with the budget table's settings
+        deepvo-small)   echo "--config deepvo-small --set hidden=256 --set batch_size=16 --set lr=3e-4" \
+                             "--set flip_augment=true --set photometric_augment=0.1 --set num_workers=0 --set val_every=1" ;;
         *) echo "unknown recipe $1 (anchored, anchored-step1, anchored-step1-skip, anchored-step1-skipmix," \
                 "anchored-step1-reverse, anchored-step1-static, anchored-step1-pretrain, anchored-step1-pretrain14, anchored-step1-pretrain14-static, anchored-step1-pretrain-skip," \
                 "anchored-step1-pretrain-lr1e-4, anchored-step1-pretrain-static," \
-                "anchored-step1-pretrain-mix04)" >&2; exit 2 ;;
+                "anchored-step1-pretrain-mix04, deepvo-small)" >&2; exit 2 ;;
     esac
 }
 
