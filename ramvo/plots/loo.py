@@ -1,10 +1,12 @@
 """Leave-one-out recipe comparison (``scripts/loo_table.py``): which recipe generalises.
 
 The top row is one panel per figure (t_rel, r_rel, RPE in translation and rotation): a
-recipe per line, a small dot per seed (the mean over that seed's held-out drives), a large
-one for the mean over its seeds, and constant motion's level as a dashed line. The bottom
-row is one panel per held-out drive: its validation RPE against the training CPU time,
-a line per seed in its recipe's colour.
+recipe per line (its number of seeds, and of drives where not all, in brackets), a small
+dot per seed (the mean over that seed's held-out drives), a diamond for the mean over its
+seeds (hollow where the recipe was not run on every drive, so that its mean is over other
+drives), and constant motion's level as a dashed line. The bottom row is one panel per
+held-out drive: its validation RPE against the training CPU time, a line per seed in its
+recipe's colour.
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ def plot_loo(summary: Mapping[str, Sequence[Mapping[str, float]]],
         raise PlotError("no recipes to plot; give at least one recipe with a validated fold")
     drives = sorted({d for r in recipes for d in curves.get(r, {})})
     cmap = plt.get_cmap("tab20" if len(recipes) > 10 else "tab10")
-    colour = {r: cmap(i % cmap.N) for i, r in enumerate(recipes)}
+    order = list(range(0, cmap.N, 2)) + list(range(1, cmap.N, 2)) if cmap.N == 20 else list(range(cmap.N))
+    colour = {r: cmap(order[i % cmap.N]) for i, r in enumerate(recipes)}  # tab20: its dark shades first
     cols = max(len(FIGURES), len(drives), 1)
     height = max(3.0, 0.28 * len(recipes) + 1.2)
     fig, axes = plt.subplots(2, cols, figsize=(4.2 * cols, height + 3.6), squeeze=False,
@@ -52,7 +55,9 @@ def plot_loo(summary: Mapping[str, Sequence[Mapping[str, float]]],
             values = [s[key] for s in summary[recipe] if s.get(key) is not None]
             if values:
                 ax.plot(values, [y] * len(values), "o", color=colour[recipe], ms=4, alpha=0.6)
-                ax.plot([sum(values) / len(values)], [y], "D", color=colour[recipe], ms=8, mec="k", mew=0.6)
+                partial = len(curves.get(recipe, {})) < len(drives)  # a mean over other drives: hollow
+                ax.plot([sum(values) / len(values)], [y], "D", color=colour[recipe], ms=8, mec="k", mew=0.6,
+                        mfc="none" if partial else colour[recipe])
         if constant and constant.get(key) is not None:
             ax.axvline(float(constant[key]), color="0.35", ls="--", lw=1, label="constant motion")
             ax.legend(fontsize=8, loc="lower right")
