@@ -9,13 +9,13 @@
 #          (validation 10), 14 epochs (2,590 updates); no real image is used.
 # Stage 2: from stage 1's last checkpoint, the same config with static_augment=0.2 (1 pair in
 #          5 is frame t twice, the identity its target) on the shared real KITTI subset
-#          (train 00, 02, 05: 897 frame pairs; validation 07) for 6 training CPU-minutes, seed 2:
+#          (train 00, 02, 05: 897 frame pairs; validation 07) for 6 training CPU-minutes, seed 3:
 #          the leave-one-out recipe `anchored-step1-pretrain14-static`
-#          (docs/experiments/kitti-subset-loo.md; its seeds 1 and 2 were run, seed 2 has the
-#          lower validation error on 07); the checkpoint with the best validation RPE on 07 is
-#          installed. The CPU budget ends the run with the epoch that reaches it, so the number
-#          of epochs depends on the machine's load (4 for the bundled weights, with four
-#          1-thread processes on 2 cores).
+#          (docs/experiments/kitti-subset-loo.md; of its seeds 0 to 4, seed 3 has the lowest
+#          validation RPE, m + deg, on 07 at its best epoch); the checkpoint with the best
+#          validation RPE on 07 is installed (epoch 2 for the bundled weights). The CPU budget
+#          ends the run with the epoch that reaches it, so the number of epochs depends on the
+#          machine's load (5 for the bundled weights, with two 1-thread processes on 2 cores).
 # Resumable: rerunning continues each stage.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,7 +27,7 @@ bash scripts/pretrain_synth.sh 14 "$RUN/pretrain"
 init="--init-from $RUN/pretrain/checkpoints/last.pt"
 [ -n "$(resume "$RUN/finetune")" ] && init=--resume
 env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config anchored-256 --set step_loss=1 \
-    --set static_augment=0.2 --set seed=2 --data "$DATA" --split shared-subset --out "$RUN/finetune" $init \
+    --set static_augment=0.2 --set seed=3 --data "$DATA" --split shared-subset --out "$RUN/finetune" $init \
     --epochs 1000 --set budget_cpu_s=360 --no-progress
 .venv/bin/python -c "from ramvo.checkpoint import strip_checkpoint; strip_checkpoint('$RUN/finetune/checkpoints/best.pt', 'ramvo/weights/kitti-subset.pt')"
 ls -l ramvo/weights/kitti-subset.pt
