@@ -30,7 +30,8 @@ _EXPORTS: dict[str, str] = {
     "read_sequence": "ramvo.data.kitti",
     "build_cache": "ramvo.data.cache",
     "Camera": "ramvo.data.camera",
-    "read_calib": "ramvo.data.camera",
+    "read_camera": "ramvo.data.camera",
+    "read_calib": "ramvo.data.camera",  # deprecated name of read_camera
     # model and training
     "RamvoConfig": "ramvo.configs",
     "get_config": "ramvo.configs",

@@ -34,12 +34,11 @@ import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Iterable
 
 import numpy as np
 import torch
 
-from .checkpoint import load_checkpoint
 from .configs import RamvoConfig
 from .data.camera import (
     KITTI_CAMERA,
@@ -60,9 +59,11 @@ from .data.targets import TargetStats
 from .device import resolve_device
 from .errors import CalibrationError, CheckpointError, PredictError
 from .geometry import integrate, vector_to_pose
-from .model.factory import build_model
+from .loading import LoadedModel, load_model
 from .model.inference import fused, has_uncertainty_head, infer_batch
+from .prefetch import prefetch
 from .progress import progress_bar
+from .sources import iter_video, video_frame_count, video_rate  # noqa: F401 - re-exported (documented here)
 
 log = logging.getLogger(__name__)
 
@@ -143,6 +144,8 @@ class Odometry:
         self.model_camera = model_camera or KITTI_CAMERA
         self.model_fps = float(model_fps or KITTI_RATE_HZ)
         self.camera = camera
+        #: frames decoded and preprocessed ahead of the model in a background thread (0: none)
+        self.prefetch_depth = 16
         self.reset()
 
     # ------------------------------------------------------------------ load
@@ -153,42 +156,15 @@ class Odometry:
         ``predict_rollouts`` and ``predict_seed`` (how :meth:`predict` samples the policy);
         ``camera``: the camera of the frames to predict (see :class:`Odometry`)."""
         resolve_device(device, PredictError)  # before the (slow) load
-        path = resolve_checkpoint(path)
-        state = load_checkpoint(path)
-        try:
-            config = RamvoConfig.from_dict(state["config"])
-        except Exception as exc:  # noqa: BLE001 - any config problem is a bad checkpoint
-            raise CheckpointError(f"checkpoint {path} holds an invalid config: {exc}") from None
-        changes = {k: v for k, v in (("predict_rollouts", rollouts), ("predict_seed", seed)) if v is not None}
-        if changes:
-            try:
-                config = config.replace(**changes)
-            except Exception as exc:  # noqa: BLE001 - a ConfigError names the value
-                raise PredictError(str(exc)) from None
-        model = build_model(config)
-        try:
-            model.load_state_dict(state["model"], strict=True)
-        except RuntimeError as exc:
-            first = str(exc).splitlines()
-            detail = first[1].strip() if len(first) > 1 else first[0]
-            raise CheckpointError(
-                f"checkpoint {path}: weights do not match its config {config.name!r} ({detail})"
-            ) from None
-        settings = None
-        if "preprocess" in state:
-            settings = PreprocessSettings.from_dict(state["preprocess"])
-        model_camera, model_fps = _recording(state, path)
-        return cls(
-            model,
-            config,
-            ImageStats.from_dict(state["image_stats"]),
-            TargetStats.from_dict(state["target_stats"]),
-            settings,
-            device,
-            model_camera=model_camera,
-            model_fps=model_fps,
-            camera=camera,
-        )
+        loaded = load_model(resolve_checkpoint(path), {"predict_rollouts": rollouts, "predict_seed": seed},
+                            error=PredictError)
+        return cls.from_loaded(loaded, device, camera)
+
+    @classmethod
+    def from_loaded(cls, loaded: LoadedModel, device: str = "cpu", camera: Camera | None = None) -> "Odometry":
+        """An :class:`Odometry` of a model :func:`ramvo.loading.load_model` read."""
+        return cls(loaded.model, loaded.config, loaded.image_stats, loaded.target_stats, loaded.settings, device,
+                   model_camera=loaded.camera, model_fps=loaded.fps, camera=camera)
 
     @classmethod
     def from_pretrained(cls, name: str = "kitti-subset", device: str = "cpu", rollouts: int | None = None,
@@ -197,7 +173,16 @@ class Odometry:
 
     # ------------------------------------------------------------- internals
     def _prepare(self, frame: np.ndarray | str | os.PathLike[str], index: int) -> np.ndarray:
-        where = str(frame) if isinstance(frame, (str, os.PathLike)) else f"#{index}"
+        """The model's input ``[H, W]`` float32 of one frame (decoded, resampled, preprocessed)."""
+        return self._prepare_gray(self._gray(frame, index), self._where(frame, index))
+
+    @staticmethod
+    def _where(frame: object, index: int) -> str:
+        return str(frame) if isinstance(frame, (str, os.PathLike)) else f"#{index}"
+
+    def _gray(self, frame: np.ndarray | str | os.PathLike[str], index: int) -> np.ndarray:
+        """A frame decoded to ``uint8 [H, W]``; the first one fixes the sequence's size and its view."""
+        where = self._where(frame, index)
         gray = to_gray(frame, where)
         if self._shape is None:
             self._shape = gray.shape
@@ -207,6 +192,11 @@ class Odometry:
                 f"frame {where} is {gray.shape[1]}x{gray.shape[0]} but the first frame was "
                 f"{self._shape[1]}x{self._shape[0]}; all frames of a sequence must have one size"
             )
+        return gray
+
+    def _prepare_gray(self, gray: np.ndarray, where: str = "") -> np.ndarray:
+        """The model's input of a decoded frame (:meth:`_gray`): resampled into the model's
+        camera when :attr:`camera` is set, preprocessed as in training, z-scored."""
         if self._mapping is not None:
             gray = self._mapping.apply(gray)
         return normalize(preprocess(gray, self.settings), self.image_stats)
@@ -303,8 +293,7 @@ class Odometry:
         n = 0
         bar = progress_bar(total=total, disable=not progress, unit="frame", desc="predict")
         with bar:
-            for i, frame in enumerate(frames):
-                cur = self._prepare(frame, i)
+            for cur in self.prepared(frames):
                 n += 1
                 if prev is not None:
                     pending.append(np.stack([prev, cur]))
@@ -323,6 +312,18 @@ class Odometry:
         sigma = np.concatenate(sigmas) if sigmas else None
         self.reset()
         return Prediction(poses, rel, locs, sigma, np.arange(n, dtype=np.int64) * k)
+
+    def prepared(self, frames: Iterable[np.ndarray | str | os.PathLike[str]]) -> Iterable[np.ndarray]:
+        """The model's inputs of ``frames``, decoded and preprocessed :attr:`prefetch_depth` frames
+        ahead in a background thread (OpenCV releases the GIL), so that the forward pass of
+        one batch overlaps the preparation of the next. The first frame is prepared here: it
+        fixes the size and the resampling of the rest."""
+        it = iter(enumerate(frames))
+        first = next(it, None)
+        if first is None:
+            return
+        yield self._prepare(first[1], first[0])
+        yield from prefetch(it, lambda item: self._prepare(item[1], item[0]), self.prefetch_depth)
 
     @staticmethod
     def _collect(out: tuple[np.ndarray, np.ndarray | None, np.ndarray | None], vectors: list[np.ndarray],
@@ -343,58 +344,3 @@ class Odometry:
             self._pose = self._pose @ vector_to_pose(vec[0])
         self._prev = cur
         return self._pose.copy()
-
-
-def _recording(state: dict[str, object], path: Path) -> tuple[Camera | None, float | None]:
-    """The training camera and frame rate a checkpoint stores (None for each it lacks)."""
-    camera, fps = state.get("camera"), state.get("fps")
-    try:
-        cam = Camera.from_dict(camera, f"checkpoint {path}: camera") if camera is not None else None  # type: ignore[arg-type]
-    except CalibrationError as exc:
-        raise CheckpointError(str(exc)) from None
-    if fps is not None and not (isinstance(fps, (int, float)) and 0 < float(fps) < float("inf")):
-        raise CheckpointError(f"checkpoint {path}: fps must be a positive number, got {fps!r}")
-    return cam, None if fps is None else float(fps)
-
-
-def iter_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:
-    """Frames of a video file as grayscale arrays (OpenCV)."""
-    import cv2
-
-    p = Path(path)
-    if not p.is_file():
-        raise PredictError(f"video {p} does not exist")
-    cap = cv2.VideoCapture(str(p))
-    if not cap.isOpened():
-        raise PredictError(f"cannot open video {p} (unsupported format or not a video)")
-    try:
-        first = True
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                if first:
-                    raise PredictError(f"video {p} has no decodable frame")
-                break
-            first = False
-            yield cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-    finally:
-        cap.release()
-
-
-def video_frame_count(path: str | os.PathLike[str]) -> int | None:
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
-    cap.release()
-    return n or None
-
-
-def video_rate(path: str | os.PathLike[str]) -> float | None:
-    """The frame rate a video file announces (Hz), or None when it announces none."""
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap.isOpened() else 0.0
-    cap.release()
-    return fps if 0.0 < fps < 1000.0 else None

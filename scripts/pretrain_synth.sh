@@ -27,5 +27,5 @@ bash scripts/synth_gt_poses.sh runs/synth-gt "${POSES:-}" > /dev/null
 resume=""
 [ -f "$OUT/checkpoints/last.pt" ] && resume=--resume
 env OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 .venv/bin/ramvo train --config "$CONFIG" \
-    --set step_loss=1 --data runs/synth-gt --split synthetic --out "$OUT" --epochs "$EPOCHS" --no-progress \
+    --set step_loss=1 --data runs/synth-gt --split train=04,06,09:val=10 --out "$OUT" --epochs "$EPOCHS" --no-progress \
     $resume "$@"

@@ -44,3 +44,30 @@ def test_help_lists_every_command_without_importing_torch():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[] []"
+
+
+def test_every_flag_of_every_command_has_help():
+    """`ramvo COMMAND --help` explains each option (argparse prints a bare flag otherwise)."""
+    import argparse
+
+    from ramvo.cli import build_parser
+
+    missing = []
+
+    def walk(parser: argparse.ArgumentParser, path: str) -> None:
+        for action in parser._actions:  # noqa: SLF001 - argparse has no public listing
+            if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+                for name, sub in action.choices.items():
+                    walk(sub, f"{path} {name}")
+            elif action.option_strings and action.help in (None, "") and action.dest != "help":
+                missing.append(f"{path} {'/'.join(action.option_strings)}")
+
+    walk(build_parser(), "ramvo")
+    assert not missing, "flags without help: " + ", ".join(missing)
+
+
+def test_experiment_help_lists_every_preset():
+    from ramvo.cli.experiment import PRESETS_HELP
+    from ramvo.experiment.presets import EXPERIMENTS
+
+    assert sorted(PRESETS_HELP) == sorted(EXPERIMENTS)

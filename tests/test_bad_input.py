@@ -92,6 +92,7 @@ def bad(tiny_data: Path, cache_dir: Path, tiny_run: Path, tmp_path_factory: pyte
     small = cv2.resize(cv2.imread(str(frames[2]), cv2.IMREAD_GRAYSCALE), (620, 188))
     _replace(b["imgs_mixed"] / frames[2].name, cv2.imencode(".png", small)[1].tobytes())
     b["imgs_one"] = folder("imgs-one", 1)
+    b["imgs_good"] = folder("imgs-good")
 
     # KITTI-layout datasets: a truncated frame in a training sequence; a 1-frame training sequence
     b["data_truncated"] = _link_copy(tiny_data, root / "data-truncated")
@@ -192,7 +193,7 @@ def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = No
 def test_predict_bad_checkpoint(bad, tmp_path, kind, words):
     ckpt = bad["file"] / "best.pt" if kind == "inside-file" else bad[kind]
     out = tmp_path / "traj.txt"
-    last = refused(_predict(bad, out, bad["imgs_mixed"], ckpt), "predict", str(ckpt))
+    last = refused(_predict(bad, out, bad["imgs_good"], ckpt), "predict", str(ckpt))
     assert words in last
     assert not out.exists()
 
@@ -209,6 +210,15 @@ def test_predict_bad_images(bad, tmp_path, kind, file, words):
     out = tmp_path / "traj.txt"
     last = refused(_predict(bad, out, images), "predict", str(images / file) if file else str(images))
     assert words in last
+    assert not out.exists()
+
+
+def test_predict_mixed_sizes_refused_before_the_checkpoint_is_read(bad, tmp_path):
+    """The frame sizes are read from the headers of the whole folder first: a folder of mixed
+    sizes is refused with the checkpoint still unread (an unsafe one would be named otherwise)."""
+    out = tmp_path / "traj.txt"
+    last = refused(_predict(bad, out, bad["imgs_mixed"], bad["ckpt_code"]), "predict", "000002.png")
+    assert "620x188" in last and "code.pt" not in last
     assert not out.exists()
 
 

@@ -6,6 +6,7 @@ to the true motion) with its calibration than without."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import warnings
@@ -25,7 +26,7 @@ from ramvo.data.camera import (
     Camera,
     Resampling,
     rate_step,
-    read_calib,
+    read_camera,
     resample,
     training_camera,
 )
@@ -58,17 +59,17 @@ def one_line_file(cam: Camera, path: Path) -> Path:
 # ------------------------------------------------------------------ calibration files
 
 
-def test_read_calib_kitti_and_one_line(tmp_path):
+def test_read_camera_kitti_and_one_line(tmp_path):
     kitti = tmp_path / "calib.txt"
     kitti.write_text(calib_text(WIDE))
-    assert read_calib(kitti, WIDE.size) == WIDE
+    assert read_camera(kitti, WIDE.size) == WIDE
     line = tmp_path / "dpvo.txt"
     line.write_text("\ufeff# fx fy cx cy\n\n300 300.0 330 1.1e2\n", encoding="utf-8")
-    assert read_calib(line, WIDE.size) == WIDE
+    assert read_camera(line, WIDE.size) == WIDE
     assert Camera.from_dict(WIDE.to_dict()) == WIDE
     kitti_07 = KITTI_07 / "calib.txt"
     if kitti_07.is_file():
-        cam = read_calib(kitti_07, (1226, 370))
+        cam = read_camera(kitti_07, (1226, 370))
         assert (cam.fx, cam.cx, cam.cy) == (707.0912, 601.8873, 183.1104)
 
 
@@ -78,7 +79,7 @@ def test_read_calib_kitti_and_one_line(tmp_path):
     ("# only a comment\n", "is empty"),
     ("1 2 3\n", "3 numbers where 'fx fy cx cy' needs 4"),
     ("300 300 330 110 0.1 0.01 0 0\n", "distortion coefficients"),
-    ("fx=300 fy=300\n", "is not 'fx fy cx cy'"),
+    ("fx=300 fy=300\n", "is not four numbers"),
     ("300 300 330 110\n1 2 3 4\n", "has 2 lines and no 'P0:' line"),
     ("P0: 1 0 0 0 0 1 0 0 0 0 1\n", "line 1: P0 needs 12 finite numbers, found 11"),
     ("-300 300 330 110\n", "focal lengths fx, fy must be positive"),
@@ -90,7 +91,7 @@ def test_bad_calibration_files(tmp_path, text, words):
     if text is not None:
         path.write_text(text)
     with pytest.raises(CalibrationError) as info:
-        read_calib(path, WIDE.size)
+        read_camera(path, WIDE.size)
     message = str(info.value)
     assert words in message and str(path) in message and "\n" not in message
 
@@ -273,7 +274,7 @@ def test_another_camera_resampled_looks_like_the_model_camera(clips):
     """The same pose through camera B (wide), resampled with B's calibration into the model's
     camera A, is much closer to A's own frame than B's frame resized to A's size (which is
     what prediction without --calib does)."""
-    assert read_calib(clips["wide"] / "sequences" / "02" / "calib.txt", WIDE.size) == WIDE
+    assert read_camera(clips["wide"] / "sequences" / "02" / "calib.txt", WIDE.size) == WIDE
     for k in range(3):
         a, b = _gray(clips["kitti"], k), _gray(clips["wide"], k)
         assert b.shape == (WIDE.height, WIDE.width)
@@ -292,13 +293,30 @@ def test_another_camera_resampled_looks_like_the_model_camera(clips):
 
 
 def test_cli_predict_without_calib_warns_once(clips, tiny_ckpt, tmp_path):
-    images = clips["wide"] / "sequences" / "02"
+    """A plain folder of frames of another size, no calib.txt beside them: one warning naming --calib."""
+    images = tmp_path / "frames"
+    shutil.copytree(clips["wide"] / "sequences" / "02" / "image_0", images)
     plain = ramvo("predict", "--checkpoint", tiny_ckpt, "--images", images, "--out", tmp_path / "a.txt",
                   "--no-progress")
     assert plain.returncode == 0, plain.stderr
     warning = [line for line in plain.stderr.splitlines() if "warning" in line]
     assert len(warning) == 1 and warning[0].startswith("ramvo predict: warning: frames are 640x240")
     assert "--calib FILE" in warning[0]
+
+
+def test_cli_predict_reads_the_calib_txt_beside_the_frames(clips, tiny_ckpt, tmp_path):
+    """A KITTI sequence folder: its calib.txt is the frames' camera (said once), no warning, and
+    the same poses as with --calib naming that file."""
+    images = clips["wide"] / "sequences" / "02"
+    beside = ramvo("predict", "--checkpoint", tiny_ckpt, "--images", images, "--out", tmp_path / "a.txt",
+                   "--no-progress")
+    assert beside.returncode == 0, beside.stderr
+    assert "warning" not in beside.stderr
+    assert f"calibration {images / 'calib.txt'} (beside the frames)" in beside.stderr
+    given = ramvo("predict", "--checkpoint", tiny_ckpt, "--images", images, "--out", tmp_path / "b.txt",
+                  "--calib", images / "calib.txt", "--no-progress")
+    assert given.returncode == 0, given.stderr
+    assert (tmp_path / "a.txt").read_text() == (tmp_path / "b.txt").read_text()
 
 
 def test_cli_predict_with_calib_says_what_it_crops(clips, tiny_ckpt, tmp_path):
@@ -377,7 +395,7 @@ def test_kitti_07_cropped_predicts_better_with_its_calibration():
     n = 40
     frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in seq.frames[:n]]
     height, width = frames[0].shape
-    full = read_calib(KITTI_07 / "calib.txt", (width, height))
+    full = read_camera(KITTI_07 / "calib.txt", (width, height))
     w, h = round(width * 2 / 3), round(height * 2 / 3)
     x0, y0 = (width - w) // 2, (height - h) // 2
     crops = [f[y0 : y0 + h, x0 : x0 + w] for f in frames]

@@ -322,7 +322,7 @@ def test_disk_full_during_training_keeps_last_checkpoint(tiny_data, cache_dir, t
 
 
 def test_killed_synth_leaves_no_half_file(tmp_path):
-    from ramvo.data.kitti import read_calib, read_times
+    from ramvo.data.kitti import read_p0, read_times
     from ramvo.data.preprocess import load_gray
     from ramvo.trajectory import read_kitti
 
@@ -342,7 +342,7 @@ def test_killed_synth_leaves_no_half_file(tmp_path):
         else:
             assert TMP_NAME.match(p.name), p
     seq = out / "sequences" / "00"
-    assert read_calib(seq / "calib.txt").shape == (3, 4)
+    assert read_p0(seq / "calib.txt").shape == (3, 4)
     assert len(read_times(seq / "times.txt")) == 40
     assert len(read_kitti(out / "poses" / "00.txt")) == 40
 

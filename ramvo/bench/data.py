@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..data.kitti import read_calib, read_image_folder
+from ..data.kitti import read_image_folder, read_p0
 from ..data.preprocess import ImageStats
 from ..data.targets import TargetStats
 from ..errors import RamvoError
@@ -71,7 +71,7 @@ def calibration(path: Path | None, shape: tuple[int, ...]) -> np.ndarray:
     """The camera of ``path`` (a KITTI ``calib.txt``) or, without one, a camera matrix with KITTI
     00's focal length and the principal point at the centre of frames of ``shape``."""
     if path is not None and path.is_file():
-        return read_calib(path)
+        return read_p0(path)
     h, w = shape[:2]
     return np.array([[FOCAL_PX, 0.0, w / 2], [0.0, FOCAL_PX, h / 2], [0.0, 0.0, 1.0]])
 

@@ -10,7 +10,7 @@ import math
 import statistics
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -28,7 +28,6 @@ from ..export import OnnxModel, OnnxOdometry, max_abs_diff
 from ..model.base import VOModel
 from ..model.factory import build_model
 from ..model.inference import fused
-from ..parallel import fresh_context, init_worker
 from ..predict import Odometry
 from ..synth import synthesize
 from ..train.step import HybridStep
@@ -204,7 +203,7 @@ def _preprocess_chunk(paths: list[str], settings: dict[str, Any]) -> int:
 def bench_preprocess(options: BenchOptions, frames: int = 240, repeats: int = 2,
                      workers: Sequence[int] = (1, 2)) -> list[dict[str, Any]]:
     """Frames/s of decode + preprocessing (grayscale, resize, CLAHE) as ``ramvo prepare``
-    does it: chunks of frames over worker processes (one OpenCV thread each)."""
+    does it: chunks of frames over worker threads."""
     settings = PreprocessSettings().to_dict()
     root = options.root()
     count = frames if kitti_frames(root) else min(frames, 60)  # generated frames: written first
@@ -215,8 +214,7 @@ def bench_preprocess(options: BenchOptions, frames: int = 240, repeats: int = 2,
         size = max(1, min(CHUNK_SIZE, math.ceil(len(files) / max(workers))))
         chunks = [files[i:i + size] for i in range(0, len(files), size)]
         for n in workers:
-            with ProcessPoolExecutor(max_workers=n, mp_context=fresh_context(),
-                                     initializer=init_worker) as pool:
+            with ThreadPoolExecutor(max_workers=n) as pool:
                 list(pool.map(_preprocess_chunk, chunks[:n], [settings] * n))  # start-up
                 best = 0.0
                 for _ in range(repeats):

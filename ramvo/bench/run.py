@@ -14,6 +14,7 @@ from ..device import cpu_info
 from ..errors import BenchError, RamvoError, first_line
 from .counts import CLASSICAL, counts, resolve_config
 from .options import BenchOptions
+from .pipeline import bench_pipeline
 from .rows import (
     bench_classical,
     bench_preprocess,
@@ -64,7 +65,7 @@ def worker() -> None:
 
 
 def run_bench(names: Iterable[str], options: BenchOptions = BenchOptions(),
-              preprocess: bool = False, synth: bool = False,
+              preprocess: bool = False, synth: bool = False, pipeline: str | None = None,
               progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Measure every config with every engine; returns the rows (see :mod:`ramvo.bench`).
 
@@ -72,8 +73,8 @@ def run_bench(names: Iterable[str], options: BenchOptions = BenchOptions(),
     Timed rows carry the CPU they ran on (``cpu``, ``cpu_extensions``).
     """
     names = list(dict.fromkeys(names))
-    if not names and not (preprocess or synth):
-        raise BenchError("nothing to measure: give at least one --config (or --preprocess, --synth)")
+    if not names and not (preprocess or synth or pipeline):
+        raise BenchError("nothing to measure: give at least one --config (or --preprocess, --synth, --pipeline)")
     for engine in options.engines:
         check_engine(engine)
     configs = {name: resolve_config(name, options.overrides) for name in names}
@@ -98,6 +99,9 @@ def run_bench(names: Iterable[str], options: BenchOptions = BenchOptions(),
     if synth:
         note("measuring synthesis")
         rows.append(bench_synth())
+    if pipeline and options.timing:
+        note(f"measuring ramvo predict end to end ({pipeline})")
+        rows += bench_pipeline(options, pipeline)
     if options.timing:
         cpu = cpu_info()
         rows = [{**row, "cpu": cpu.model, "cpu_extensions": list(cpu.extensions)} for row in rows]

@@ -7,6 +7,8 @@ from typing import Any, Sequence
 from ..report import MISSING, format_number, format_params, format_percent, text_table
 
 DATA_ROWS = ("preprocess", "synth")
+PIPELINE_ROWS = ("predict",)
+"""Configs of the end-to-end rows (``--pipeline``), listed last."""
 """Configs of the data pipeline's rows, listed under the table of the models."""
 HEADER = ("config", "engine", "params", "GFLOP", "data%", "lat ms", "min-max ms", "floor ms", "floor%",
           "MB/pair", "mem floor ms", "pairs/s", "train/s", "stream f/s", "RSS MB", "mm GF/s", "mv GB/s")
@@ -65,7 +67,8 @@ def _data_lines(data: Sequence[dict[str, Any]]) -> list[str]:
 
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """The rows as a readable text table, the latency ratios, notes, then the data rows."""
-    models = [r for r in rows if r.get("config") not in DATA_ROWS]
+    models = [r for r in rows if r.get("config") not in DATA_ROWS + PIPELINE_ROWS]
+    pipeline = [r for r in rows if r.get("config") in PIPELINE_ROWS]
     data = [r for r in rows if r.get("config") in DATA_ROWS]
     lines: list[str] = []
     if models:
@@ -78,7 +81,20 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
             lines += ["", *notes]
     if data:
         lines += ["", *_data_lines(data)]
+    if pipeline:
+        lines += ["", *_pipeline_lines(pipeline)]
     return "\n".join(lines)
+
+
+def _pipeline_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
+    lines = ["ramvo predict end to end (frames/s) against the model alone (pairs/s, every thread):"]
+    for r in rows:
+        cpu = ", ".join(f"{k} {v:.1f}" for k, v in r["cpu_ms"].items())
+        lines.append(f"  {r['engine']:<5} {r['geometry']:<8} {r['frames_s']:6.1f} f/s  model alone "
+                     f"{r['model_pairs_s']:6.1f} pairs/s  ({100 * r['fraction']:.0f} %)  CPU ms a frame: {cpu}; "
+                     f"bound {format_number(r.get('cpu_bound_frames_s'), '.0f')} f/s on {r['threads']} cores "
+                     f"({r['frames']} frames, {r['source']})")
+    return lines
 
 
 def _ratios(models: Sequence[dict[str, Any]]) -> list[str]:

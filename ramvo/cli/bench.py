@@ -32,8 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stream", action="store_true",
                         help="also measure Odometry.step frames/s on real KITTI frames, decoding included")
     parser.add_argument("--preprocess", action="store_true",
-                        help="frames/s of decoding + preprocessing with 1 and 2 worker processes")
+                        help="frames/s of decoding + preprocessing with 1 and 2 worker threads")
     parser.add_argument("--synth", action="store_true", help="frames/s of the synthetic data generator")
+    parser.add_argument("--pipeline", nargs="?", const="kitti-subset", default=None, metavar="CKPT",
+                        help="ramvo predict end to end against the model alone, each engine and geometry, "
+                             "with the CPU time of each stage (default checkpoint: kitti-subset; frames: "
+                             "KITTI 07 or 00 of --data, else generated)")
     parser.add_argument("--data", default=None, metavar="ROOT",
                         help="KITTI-layout folder with sequences/00/image_0 for the rows that read frames "
                              "(default: $RAMVO_KITTI; with neither, generated frames)")
@@ -80,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"... {message}", file=sys.stderr, flush=True)
 
     rows = run_bench(args.configs, options, preprocess=args.preprocess and not args.no_timing,
-                     synth=args.synth and not args.no_timing, progress=progress)
+                     synth=args.synth and not args.no_timing, pipeline=args.pipeline, progress=progress)
     if args.json:
         print(json.dumps(rows, indent=2))
     else:

@@ -17,6 +17,7 @@ PRESETS_HELP = {
     "reinforce-vs-ppo": "8 glimpses with REINFORCE against PPO 1024",
     "uncertainty": "DeepVO-small against ESP-VO-small (log-variance head, Gaussian NLL)",
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
+    "budget": "8 learned, 8 random, 1 centred glimpses and DeepVO-small at equal training CPU time",
 }
 
 
@@ -40,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "config's field")
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
                    help="only these configs of the preset (default: all), e.g. to run a table in parts")
-    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
+                   help="where the runs train (auto: a CUDA GPU when there is one)")
     p.add_argument("--cache", default=None, help="preprocessing cache folder "
                    "(default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
     p.add_argument("--max-batches", type=int, default=None, help=argparse.SUPPRESS)

@@ -60,7 +60,7 @@ def _model_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
                    help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
     p.add_argument("--images", required=True, help="folder of frames, or a KITTI sequence folder")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="where the model runs")
 
 
 def run(args: argparse.Namespace) -> int:

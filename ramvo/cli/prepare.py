@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache", metavar="DIR",
                         help="cache folder (default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                        help="preprocessing processes (default: %(default)s)")
+                        help="preprocessing threads (default: %(default)s)")
     parser.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
 
 

@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "one line 'fx fy cx cy' in pixels; written to each sequence's calib.txt")
     parser.add_argument("--size", metavar="WxH", default=None,
                         help="frame size of the --calib camera (default 1241x376, KITTI's)")
-    parser.add_argument("--workers", type=int, default=2, help="rendering processes (default 2)")
+    parser.add_argument("--workers", type=int, default=2, help="rendering threads (default 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -37,9 +37,9 @@ def run(args: argparse.Namespace) -> int:
 
     camera = KITTI_CAMERA
     if args.calib is not None:
-        from ramvo.data.camera import read_calib
+        from ramvo.data.camera import read_camera
 
-        camera = read_calib(args.calib, parse_size(args.size) if args.size else KITTI_CAMERA.size)
+        camera = read_camera(args.calib, parse_size(args.size) if args.size else KITTI_CAMERA.size)
     elif args.size is not None:
         from ramvo.errors import SynthError
 

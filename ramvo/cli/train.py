@@ -18,7 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init-from", default=None, metavar="CKPT",
                    help="start from the weights of another checkpoint (fine-tuning), or of a bundled "
                         "model (kitti-subset)")
-    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
+                   help="where to train (auto: a CUDA GPU when there is one)")
     p.add_argument("--cache", default=None, help="preprocessing cache folder "
                    "(default: $RAMVO_CACHE, else $XDG_CACHE_HOME/ramvo, else ~/.cache/ramvo)")
     p.add_argument("--deterministic", action="store_true",

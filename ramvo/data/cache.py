@@ -18,7 +18,9 @@ The cache never lives inside the dataset folder, which may be read-only.
 
 A build writes into ``.XX.partial`` and renames it to ``XX`` only when every
 frame is written, so an interrupted build never leaves a cache that looks
-complete. Frames are processed in chunks by a process pool; each worker writes
+complete. Frames are processed in chunks by a pool of threads (decoding, resizing
+and CLAHE release Python's GIL, and threads leave no process behind when the
+command is killed, nor re-run a script without a main guard); each writes
 its chunk straight into the partial memmap, and ``progress.json`` records the
 chunks that are done together with a fingerprint (name, size, mtime) of their
 source frames. A later build resumes: it keeps the finished chunks whose
@@ -37,12 +39,9 @@ import contextlib
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import shutil
-import sys
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -51,7 +50,6 @@ import numpy as np
 
 from ..errors import CacheError, DataError, RamvoError
 from ..fileio import check_output_dir, read_json, write_json
-from ..parallel import init_worker
 from ..progress import progress_bar
 from .kitti import KittiSequence, read_sequence
 from .preprocess import PreprocessSettings, load_gray, preprocess
@@ -268,16 +266,6 @@ def open_cache(
 # ---------------------------------------------------------------- building
 
 
-def _in_worker_bootstrap() -> bool:
-    """Whether this process is a pool worker still importing its parent's main script (the
-    script had no ``if __name__ == "__main__":`` guard, so its top level runs again here)."""
-    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
-
-
-_GUARD_HINT = ("a script that builds caches with workers > 1 must keep its code under "
-               "`if __name__ == \"__main__\":` (the worker processes import it), or pass workers=1")
-
-
 def _process_chunk(
     frames_path: str, index: int, start: int, paths: list[str], settings: PreprocessSettings
 ) -> tuple[int, list[tuple[int, int]]]:
@@ -357,7 +345,7 @@ def _check_space(folder: Path, nbytes: int) -> None:
 
 
 class CacheBuilder:
-    """Builds the caches of sequences of one dataset, sharing one worker pool.
+    """Builds the caches of sequences of one dataset, sharing one pool of worker threads.
 
     The pool starts only when a sequence needs building, so validating
     up-to-date caches stays instant. Use as a context manager::
@@ -366,9 +354,8 @@ class CacheBuilder:
             for name in names:
                 cached = builder.build(name)
 
-    With ``workers=1`` the frames are processed in this process. A script without an
-    ``if __name__ == "__main__":`` guard gets a :class:`CacheError` saying so, not a hang
-    (the workers re-import the script).
+    ``workers``: threads that preprocess frames (with ``workers=1`` they are processed in the
+    calling thread).
     """
 
     def __init__(
@@ -384,7 +371,7 @@ class CacheBuilder:
         self.settings = settings
         self.workers = max(1, int(workers))
         self.progress = progress
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: ThreadPoolExecutor | None = None
 
     def __enter__(self) -> "CacheBuilder":
         return self
@@ -400,8 +387,6 @@ class CacheBuilder:
 
     def build(self, name: str) -> CachedSequence:
         """Reuse, finish or build the cache of sequence ``name`` (see :func:`build_cache`)."""
-        if _in_worker_bootstrap():  # the caller's script runs again inside a worker: stop it
-            raise CacheError(_GUARD_HINT)  # here, before it waits on the lock its parent holds
         settings = self.settings
         seq = read_sequence(self.root, name)
         base = self._base(seq)
@@ -498,10 +483,7 @@ class CacheBuilder:
                 on_done(*_process_chunk(*job))
             return
         if self._pool is None:
-            method = "forkserver" if sys.platform.startswith("linux") else "spawn"
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context(method), initializer=init_worker
-            )
+            self._pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="ramvo-cache")
         queue = list(jobs)
         pending: set[Future[tuple[int, list[tuple[int, int]]]]] = set()
         try:
@@ -510,10 +492,7 @@ class CacheBuilder:
                     pending.add(self._pool.submit(_process_chunk, *queue.pop(0)))
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    try:
-                        on_done(*fut.result())
-                    except BrokenProcessPool:
-                        raise CacheError(f"the cache's worker processes stopped: {_GUARD_HINT}") from None
+                    on_done(*fut.result())
         except BaseException:
             for fut in pending:
                 fut.cancel()

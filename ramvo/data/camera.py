@@ -11,7 +11,7 @@ what the frame does not cover padded with its edge pixels.
 Pixel ``(u, v)`` (integers at pixel centres) sees the ray ``((u - cx) / fx, (v - cy) / fy, 1)``
 in the camera frame (x right, y down, z forward), as in KITTI and :mod:`ramvo.synth.render`.
 
-Calibration files (:func:`read_calib`) hold one of:
+Calibration files (:func:`read_camera`) hold one of:
 
 - a KITTI ``calib.txt``: the line ``P0: <12 numbers>``, the 3x4 projection ``K [I | t]``
   of the left camera (other lines are ignored);
@@ -42,6 +42,7 @@ __all__ = [
     "KITTI_CAMERA",
     "KITTI_RATE_HZ",
     "Resampling",
+    "read_camera",
     "read_calib",
     "parse_projection",
     "camera_from_projection",
@@ -156,7 +157,7 @@ def camera_from_projection(P: np.ndarray, size: tuple[int, int], where: str = "P
                            float(P[1, 2])), str(where))
 
 
-def read_calib(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
+def read_camera(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
     """The camera of a calibration file (see the module docstring) for frames of ``size = (width, height)``.
 
     Raises :class:`CalibrationError` naming the file (and line) for a missing or unreadable
@@ -164,7 +165,7 @@ def read_calib(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
     """
     p = Path(path)
     if not p.is_file():
-        state = "is a folder" if p.is_dir() else "does not exist"
+        state = "is a folder" if p.is_dir() else "is not a regular file" if p.exists() else "does not exist"
         raise CalibrationError(f"calibration file {p} {state}; give {_FORMATS}")
     try:
         text = p.read_text(encoding="utf-8", errors="replace")
@@ -182,7 +183,10 @@ def read_calib(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
     try:
         values = [float(v) for v in line.replace(",", " ").split()]
     except ValueError:
-        raise CalibrationError(f"{p}, line {lineno}: {line[:40]!r} is not 'fx fy cx cy'; give {_FORMATS}") from None
+        raise CalibrationError(
+            f"{p}, line {lineno}: {line[:40]!r} is not four numbers; write your camera's focal lengths and "
+            "principal point in pixels, e.g. '718.856 718.856 607.19 185.22' (or give a KITTI calib.txt)"
+        ) from None
     if len(values) > 4:
         raise CalibrationError(
             f"{p}, line {lineno}: {len(values)} numbers; distortion coefficients after 'fx fy cx cy' are not "
@@ -192,6 +196,15 @@ def read_calib(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
         raise CalibrationError(f"{p}, line {lineno}: {len(values)} numbers where 'fx fy cx cy' needs 4")
     fx, fy, cx, cy = values
     return _checked(Camera(int(size[0]), int(size[1]), fx, fy, cx, cy), str(p))
+
+
+def read_calib(path: str | os.PathLike[str], size: tuple[int, int]) -> Camera:
+    """Deprecated name of :func:`read_camera` (it returns a :class:`Camera`, not a matrix)."""
+    import warnings
+
+    warnings.warn("ramvo.read_calib is deprecated; use ramvo.read_camera (same arguments)",
+                  DeprecationWarning, stacklevel=2)
+    return read_camera(path, size)
 
 
 # ------------------------------------------------------------------ the training data's camera

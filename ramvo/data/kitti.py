@@ -37,7 +37,7 @@ __all__ = [
     "read_sequence",
     "read_image_folder",
     "list_sequences",
-    "read_calib",
+    "read_p0",
     "read_times",
 ]
 
@@ -112,7 +112,7 @@ def list_sequences(root: str | Path) -> list[str]:
     return sorted(p.name for p in seq_dir.iterdir() if (p / "image_0").is_dir())
 
 
-def read_calib(path: Path) -> np.ndarray:
+def read_p0(path: Path) -> np.ndarray:
     """The ``P0`` line of a KITTI ``calib.txt`` as ``[3, 4]`` float64."""
     if not path.is_file():
         raise DataError(
@@ -195,7 +195,7 @@ def read_sequence(root: str | Path, name: str) -> KittiSequence:
         raise DataError(f"sequence {name!r} not found in {seq_dir} (available: {listing})")
     frames = _numbered_frames(folder / "image_0")
     n = len(frames)
-    P0 = read_calib(folder / "calib.txt")
+    P0 = read_p0(folder / "calib.txt")
 
     times_path = folder / "times.txt"
     if times_path.is_file():

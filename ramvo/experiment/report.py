@@ -134,16 +134,27 @@ def _metric_rows(entries: Sequence[Mapping[str, Any]], columns: Sequence[tuple[s
             for e in entries]
 
 
+def set_names(split: Mapping[str, Any]) -> dict[str, str]:
+    """Column names of the two sets: the evaluated sequences are called validation, not test,
+    when they also validated the runs (chose a checkpoint or a recipe), as in the shared-subset
+    and synthetic splits."""
+    selected = bool(split.get("test")) and set(split["test"]) <= set(split.get("val") or [])
+    return {"train": "Train", "test": "Validation" if selected else "Test"}
+
+
 def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]],
                     per_sequence: Sequence[Mapping[str, Any]], preset: ExperimentPreset) -> str:
     """``results.md``: the main table (train/test t_rel, r_rel, ATE), RPE, per test sequence, notes."""
     split = info["split"]
+    names = set_names(split)
     seeds = info["seeds"]
     epochs = info["epochs"]
     lines = [f"# {info['preset']}: {info['title']}", ""]
     lines.append(
         f"Data `{info['data']}`, split `{split['name']}` (train {' '.join(split['train'])}; "
-        f"test {' '.join(split['test'])}); {plural(len(seeds), 'seed')} ({', '.join(map(str, seeds))}); "
+        f"{names['test'].lower()} {' '.join(split['test'])}"
+        + (", the drive that validated the runs: not a test" if names["test"] == "Validation" else "")
+        + f"); {plural(len(seeds), 'seed')} ({', '.join(map(str, seeds))}); "
         + (plural(epochs, "epoch") if epochs is not None else "each config's epochs")
         + (f"; overrides: {', '.join(info['overrides'])}" if info["overrides"] else "")
         + (f"; only {', '.join(info['configs'])} of the preset" if info.get("partial") else "") + "."
@@ -155,11 +166,11 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
 
     main = [(f"{s}_{m}", m) for s in SETS for m in ("t_rel", "r_rel", "ate")]
     header = ["Configuration", "Param.", "Data %"] + [
-        f"{s.capitalize()} {h} [{u}]" for s in SETS for k, h, u in METRICS if k in ("t_rel", "r_rel", "ate")]
+        f"{names[s]} {h} [{u}]" for s in SETS for k, h, u in METRICS if k in ("t_rel", "r_rel", "ate")]
     lines += markdown_table(header, _metric_rows(summary, main, lead))
     lines += ["", "Relative pose error between consecutive frames (RMSE):", ""]
     rpe = [(f"{s}_{m}", m) for s in SETS for m in ("rpe_trans", "rpe_rot")]
-    header = ["Configuration"] + [f"{s.capitalize()} {h} [{u}]" for s in SETS for k, h, u in METRICS
+    header = ["Configuration"] + [f"{names[s]} {h} [{u}]" for s in SETS for k, h, u in METRICS
                                   if k in ("rpe_trans", "rpe_rot")]
     lines += markdown_table(header, _metric_rows(summary, rpe, lambda e: [str(e["label"])]))
 
@@ -170,12 +181,12 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
                   f"(a calibrated Gaussian: {GAUSSIAN_COVERAGE[1]:.1f} % and {GAUSSIAN_COVERAGE[2]:.1f} %; "
                   "less is over-confident):", ""]
         cov = [(f"{s}_{m}", m) for s in SETS for m in UNCERTAINTY_KEYS]
-        header = ["Configuration"] + [f"{s.capitalize()} within {m[-1]}σ [%]" for s in SETS for m in UNCERTAINTY_KEYS]
+        header = ["Configuration"] + [f"{names[s]} within {m[-1]}σ [%]" for s in SETS for m in UNCERTAINTY_KEYS]
         lines += markdown_table(header, [[str(e["label"])] + [_cell(e, c, m, False) for c, m in cov] for e in calibrated])
 
     if len(split["test"]) > 1:
         test_lines = _per_test_sequence(summary, per_sequence, split["test"])
-        lines += ["", "Per test sequence (mean over seeds):", "", *test_lines]
+        lines += ["", f"Per {names['test'].lower()} sequence (mean over seeds):", "", *test_lines]
 
     lines += ["", "Notes:", ""]
     lines.append(

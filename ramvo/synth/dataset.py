@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import re
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -32,7 +32,6 @@ import numpy as np
 from ..errors import RamvoError, SynthError
 from ..fileio import atomic_open, atomic_path, check_output_dir
 from ..geometry import rebase
-from ..parallel import fresh_context, init_worker
 from ..progress import progress_bar
 from ..trajectory import read_kitti, write_kitti
 from .render import KITTI_CAMERA, Camera, Renderer, render
@@ -216,17 +215,17 @@ def _write_bytes(path: Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-_WORKER: dict[str, object] = {}
+_WORKER = threading.local()
 
 
 def _worker_init(renderer: Renderer) -> None:
-    init_worker()
-    _WORKER["renderer"] = renderer
+    """Initialiser of a render thread: a renderer of its own (scratch buffers are per thread)."""
+    _WORKER.renderer = renderer.for_thread()
 
 
 def _render_job(job: tuple[int, np.ndarray, float, tuple[int, int], str]) -> int:
     k, pose, exposure, offset, path = job
-    renderer = _WORKER["renderer"]
+    renderer = _WORKER.renderer
     assert isinstance(renderer, Renderer)
     img, _ = renderer.render(pose, exposure=exposure, noise_offset=offset)
     _write_bytes(Path(path), _encode_png(img))
@@ -266,26 +265,18 @@ def _write_sequence(root: Path, plan: SequencePlan, seed: int, workers: int, pro
     bar = progress_bar(total=n, desc=f"synth {plan.name}", unit="frame", disable=not progress, leave=False)
     try:
         if workers <= 1:
-            _WORKER["renderer"] = renderer
+            _WORKER.renderer = renderer
             for job in jobs:
                 _render_job(job)
                 bar.update(1)
-        else:
-            try:
-                with ProcessPoolExecutor(
-                    workers, mp_context=fresh_context(), initializer=_worker_init, initargs=(renderer,)
-                ) as pool:
-                    for _ in pool.map(_render_job, jobs, chunksize=4):
-                        bar.update(1)
-            except (BrokenProcessPool, BrokenPipeError):
-                raise SynthError(
-                    f"the {workers} render worker processes stopped before they started: a script that "
-                    "calls synthesize with workers > 1 must keep its code under "
-                    "`if __name__ == \"__main__\":` (the workers import it), or pass workers=1"
-                ) from None
+        else:  # threads: numpy's array work releases the GIL, and no process outlives the call
+            with ThreadPoolExecutor(workers, thread_name_prefix="ramvo-synth", initializer=_worker_init,
+                                    initargs=(renderer,)) as pool:
+                for _ in pool.map(_render_job, jobs):
+                    bar.update(1)
     finally:
         bar.close()
-        _WORKER.clear()
+        _WORKER.__dict__.clear()
     return seq_dir
 
 
@@ -304,7 +295,7 @@ def synthesize(
     ``sequences``: two-digit names (``"00"``...); each gets its own trajectory
     and street from ``(seed, name)``. ``poses_file``: a KITTI pose file to follow
     instead (its first ``frames`` poses, re-expressed so the first is the
-    identity), the same for every sequence. ``workers`` processes render frames
+    identity), the same for every sequence. ``workers`` threads render frames
     in parallel; the files do not depend on it. ``camera``: the intrinsics and frame size
     to render with (KITTI 00's camera 0 by default), written to each ``calib.txt``.
     """

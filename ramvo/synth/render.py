@@ -18,6 +18,8 @@ Pixel ``(x, y)`` (integer, centre of the pixel) sees the ray
 
 from __future__ import annotations
 
+import copy
+
 import logging
 import math
 
@@ -206,6 +208,13 @@ class Renderer:
             np.zeros((H, W), bool),
             np.zeros((H, W), np.float32),
         )
+
+    def for_thread(self) -> "Renderer":
+        """A renderer of the same world sharing its read-only arrays, with scratch buffers of
+        its own: one for each thread that renders at the same time."""
+        twin = copy.copy(self)
+        twin._scratch = tuple(np.zeros_like(a) for a in self._scratch)
+        return twin
 
     # ------------------------------------------------------------ geometry
 

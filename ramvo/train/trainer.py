@@ -42,6 +42,7 @@ import torch
 from torch import Tensor
 
 from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from ..loading import load_weights
 from ..configs import RamvoConfig
 from ..data.cache import build_cache
 from ..data.camera import training_camera
@@ -50,7 +51,7 @@ from ..data.preprocess import ImageStats, PreprocessSettings
 from ..data.splits import get_split
 from ..data.targets import TargetStats, integrate_targets
 from ..device import resolve_device
-from ..errors import ConfigError, TrainError, first_line
+from ..errors import ConfigError, TrainError
 from ..fileio import atomic_open, check_output_dir
 from ..geometry import rebase
 from ..metrics import evaluate
@@ -225,13 +226,8 @@ class Trainer:
         if self.opt.init_from is not None:
             state = self._init_state if self._init_state is not None else load_checkpoint(self.opt.init_from)
             self._init_state = None
-            try:
-                self.model.load_state_dict(state["model"], strict=True)
-            except RuntimeError as exc:
-                raise TrainError(
-                    f"--init-from {self.opt.init_from}: weights do not fit config {self.cfg.name} "
-                    f"({first_line(exc)})"
-                ) from None
+            load_weights(self.model, state["model"], f"--init-from {self.opt.init_from} (config {self.cfg.name})",
+                         TrainError)
         forward: Any = _Forward(self.model)
         if self.dist.enabled:
             from torch.nn.parallel import DistributedDataParallel as DDP
@@ -269,7 +265,7 @@ class Trainer:
                 f"{', '.join(diff)}); resume with the same --config/--set or use another --out"
             )
         self._keep_statistics(state)
-        self.model.load_state_dict(state["model"])
+        load_weights(self.model, state["model"], f"--resume {self.ckpt_dir / 'last.pt'}", TrainError)
         self.opt_sup.load_state_dict(state["opt_sup"])
         if self.opt_rl is not None and state.get("opt_rl") is not None:
             self.opt_rl.load_state_dict(state["opt_rl"])

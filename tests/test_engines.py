@@ -1,0 +1,51 @@
+"""The engine comparison's readout of how the motion was read."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ramvo.experiment.engines import engine_rows, format_engines, motion_readout
+from ramvo.geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
+
+
+def _drive(n: int = 200) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    v = np.zeros((n - 1, 6))
+    v[:, 2] = np.radians(rng.uniform(-1.5, 1.5, n - 1))  # yaw, all bands
+    v[:, 5] = rng.uniform(0.2, 1.2, n - 1)
+    return integrate(vector_to_pose(v))
+
+
+def test_readout_of_a_perfect_prediction_is_one():
+    gt = _drive()
+    r = motion_readout(gt, gt)
+    assert r["scale_err"] == pytest.approx(0.0, abs=1e-9) and r["slow_ratio"] == pytest.approx(1.0)
+    assert all(r[k] == pytest.approx(1.0) for k in r if k.startswith("yaw_"))
+
+
+def test_readout_sees_halved_gentle_yaw_and_a_kept_speed():
+    gt = _drive()
+    v = pose_to_vector(relative_poses(gt))
+    gentle = np.abs(np.degrees(v[:, 2])) < 0.5
+    v[gentle, 2] *= 0.5  # gentle curves read at half their rate
+    v[:, 5] = np.median(v[:, 5]) * 1.0  # a typical speed everywhere
+    r = motion_readout(gt, integrate(vector_to_pose(v)))
+    assert r["yaw_0.1-0.25"] == pytest.approx(0.5, abs=1e-6) and r["yaw_0.25-0.5"] == pytest.approx(0.5, abs=1e-6)
+    assert r["yaw_0.5-1"] == pytest.approx(1.0, abs=1e-6)
+    assert r["slow_ratio"] > 1.5  # slow pairs read at the typical speed
+    assert r["scale_err"] > 0.1
+
+
+@pytest.mark.slow
+def test_engine_rows_on_a_rendered_drive(tiny_run, tiny_data):
+    ckpt = tiny_run / "checkpoints" / "last.pt"
+    rows = engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("learned", "epipolar", "classical-gt",
+                                                                       "constant"))
+    by = {r["engine"]: r for r in rows}
+    assert set(by) == {"learned", "epipolar", "classical-gt", "constant"}
+    assert by["classical-gt"]["scale_err"] == pytest.approx(0.0, abs=1e-6)
+    assert by["epipolar"]["rpe_rot"] < by["learned"]["rpe_rot"]
+    # the epipolar engine's steps are the learned model's: the same scale error
+    assert by["epipolar"]["scale_err"] == pytest.approx(by["learned"]["scale_err"], rel=1e-6)
+    assert "| 02 | RAM-VO alone |" in format_engines(rows)
