@@ -18,54 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-import torch
-
-from ramvo.checkpoint import load_checkpoint
-from ramvo.configs import RamvoConfig
-from ramvo.data.cache import build_cache
-from ramvo.data.dataset import PairDataset
-from ramvo.data.preprocess import ImageStats, PreprocessSettings
-from ramvo.data.splits import get_split
-from ramvo.data.targets import TargetStats
-from ramvo.model.factory import build_model
-from ramvo.model.inference import infer_batch
-
-WAYS = ("plain", "skipped", "static", "swapped")
-FORWARD = 5  # z of (roll, pitch, yaw, x, y, z)
-
-
-def _pair_and_truth(ds: PairDataset, i: int, way: str) -> tuple[torch.Tensor, np.ndarray]:
-    """Pair ``i`` shown ``way``, and its true unnormalised target."""
-    flags = {"plain": {}, "skipped": {"skipped": True}, "static": {"static": True}, "swapped": {"reversed": True}}[way]
-    pair, _ = ds.item(i, **flags)
-    return pair, ds.raw_target(i, **flags)
-
-
-@torch.no_grad()
-def probe(run: Path, data: Path, checkpoint: str = "last.pt",
-          cache_dir: Path | None = None) -> dict[str, tuple[float, float]]:
-    """``{way: (mean true forward motion, mean predicted forward motion)}`` over the training pairs."""
-    state = load_checkpoint(run if run.is_file() else run / "checkpoints" / checkpoint)
-    model = build_model(RamvoConfig.from_dict(state["config"]))
-    model.load_state_dict(state["model"])
-    model.eval()
-    stats = TargetStats.from_dict(state["target_stats"])
-    settings = PreprocessSettings.from_dict(state["preprocess"])
-    seqs = [build_cache(data, n, cache_dir=cache_dir, settings=settings, progress=False)
-            for n in get_split(state["split"], data).train]
-    ds = PairDataset(seqs, ImageStats.from_dict(state["image_stats"]), stats)
-    index = [i for i in range(len(ds)) if ds.can_skip(i)]
-    res = {}
-    for way in WAYS:
-        pred, true = [], []
-        for start in range(0, len(index), 32):
-            items = [_pair_and_truth(ds, i, way) for i in index[start : start + 32]]
-            out, _ = infer_batch(model, torch.stack([p for p, _ in items]))
-            pred.append(stats.denormalize(out.pose.double().numpy())[:, FORWARD])
-            true.append(np.array([t[FORWARD] for _, t in items]))
-        res[way] = (float(np.mean(np.concatenate(true))), float(np.mean(np.concatenate(pred))))
-    return res
+from ramvo.experiment.motion import WAYS, probe
 
 
 def main() -> None:

@@ -386,8 +386,8 @@ def test_cli_synth_bad_calibration(tmp_path, args, words):
 def test_kitti_07_cropped_predicts_better_with_its_calibration():
     """KITTI 07's frames cropped to their central 2/3 (a camera with a narrower view, principal
     point shifted): with the crop's calibration the bundled model's rotations are much closer
-    to the truth than with the crop only resized (40 frames here; on all 160, ATE 3.68 m and
-    RPE 0.220 m / 0.393 deg with it, 4.44 m and 0.238 m / 0.665 deg without)."""
+    to the truth than with the crop only resized, and near those it reads from the whole
+    frames (40 frames here; the figures on all 160: docs/reference.md, your own camera)."""
     from ramvo.data.kitti import read_sequence
     from ramvo.metrics import evaluate
 
@@ -408,4 +408,8 @@ def test_kitti_07_cropped_predicts_better_with_its_calibration():
     print(f"cropped 07, {n} frames: ATE {with_calib.ate.rmse:.3f} m, RPE {with_calib.rpe.trans_rmse:.4f} m / "
           f"{with_calib.rpe.rot_rmse:.4f} deg with --calib; ATE {without.ate.rmse:.3f} m, RPE "
           f"{without.rpe.trans_rmse:.4f} m / {without.rpe.rot_rmse:.4f} deg without")
+    vo.camera = full
+    whole = evaluate(seq.poses[:n], vo.predict(frames).poses)
+    print(f"whole frames: RPE {whole.rpe.trans_rmse:.4f} m / {whole.rpe.rot_rmse:.4f} deg")
     assert with_calib.rpe.rot_rmse < 0.8 * without.rpe.rot_rmse
+    assert with_calib.rpe.rot_rmse < 1.5 * whole.rpe.rot_rmse

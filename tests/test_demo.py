@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from ramvo.cli import main
 from ramvo.demo import TEST_SEQUENCE, _beats
 
@@ -30,6 +32,16 @@ def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
     for name in ("trajectory.png", "glimpses.png", "heatmap.png"):
         assert (out / "plots" / name).stat().st_size > 0
     assert (out / "pred" / f"{TEST_SEQUENCE}.txt").read_text().count("\n") == 12
+    # the reported figures are those of the written trajectory against the held-out ground truth
+    from ramvo.metrics import evaluate
+    from ramvo.trajectory import read_kitti
+
+    again = evaluate(read_kitti(out / "data" / "poses" / f"{TEST_SEQUENCE}.txt"),
+                     read_kitti(out / "pred" / f"{TEST_SEQUENCE}.txt")).to_dict()
+    for key in ("ate", "rpe_trans", "rpe_rot"):
+        assert model[key] == pytest.approx(again[key], rel=1e-9), key
+    # and the model moved: not the identity, not constant motion's figures
+    assert model["rpe_trans"] != pytest.approx(const["rpe_trans"], rel=1e-6)
     # a second run reuses the data and the finished training
     stamp = (out / "data" / "poses" / "00.txt").stat().st_mtime_ns
     assert main(args) == code

@@ -1,8 +1,8 @@
-"""scripts/motion_probe.py: a run's training pairs predicted as they are, skipped, static and swapped."""
+"""The motion probe (ramvo.experiment.motion, scripts/motion_probe.py): a run's training pairs
+predicted as they are, skipped, static and swapped."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import re
 import subprocess
@@ -10,29 +10,30 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import tiny_overrides
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "motion_probe.py"
 
 
-def _module():
-    spec = importlib.util.spec_from_file_location("motion_probe", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_four_ways_have_the_true_motions_and_the_models_predictions(tiny_run, tiny_data, cache_dir):
-    probe = _module().probe
+    from ramvo.data.kitti import read_sequence
+    from ramvo.experiment.motion import probe
+    from ramvo.predict import Odometry
+
     r = probe(tiny_run, tiny_data, cache_dir=cache_dir)
     assert list(r) == ["plain", "skipped", "static", "swapped"]
     plain, skipped, static, swapped = (r[w][0] for w in r)
     # the synthetic drives go forward: two frames apart is about twice the step, backwards its negation
     assert plain > 0.1 and 1.8 * plain < skipped < 2.2 * plain
     assert static == 0.0 and np.isclose(swapped, -plain, rtol=0.05)
-    # the predictions are the model's: repeatable and finite (the tiny model need not see motion)
+    # the plain predictions are the model's as prediction runs it: the mean forward step that
+    # Odometry predicts for the same pairs (each training drive's pairs but its last, which has no t+2)
+    vo = Odometry.from_checkpoint(tiny_run / "checkpoints" / "last.pt")
+    steps = [vo.predict(read_sequence(tiny_data, name).frames).relative[:-1, 5] for name in ("00", "01")]
+    assert r["plain"][1] == pytest.approx(float(np.mean(np.concatenate(steps))), abs=1e-5)
     again = probe(tiny_run / "checkpoints" / "last.pt", tiny_data, cache_dir=cache_dir)
-    assert again == r and all(np.isfinite(v[1]) for v in r.values())
+    assert again == r
 
 
 def test_cli_prints_one_row_a_run(tiny_run, tiny_data, cache_dir):

@@ -267,9 +267,17 @@ def test_bf16_step_learns_and_keeps_float32_weights():
                                      "ppo_updates=2", f"precision={precision}"])
         torch.manual_seed(1)
         model = build_model(cfg).train()
+        before = {k: v.detach().clone() for k, v in model.state_dict().items()}
         step = HybridStep(model, cfg)
         logs = [step(x, y, rl_on=True) for _ in range(12)]
         assert all(p.dtype == torch.float32 for p in model.parameters())
+        # every trained part learns under autocast, not only a bias: each weight matrix of the
+        # glimpse network, the core and the regressor moved
+        for part in ("glimpse", "core", "regressor"):
+            weights = {k: v for k, v in model.state_dict().items() if k.startswith(part + ".") and v.ndim >= 2}
+            assert weights, part
+            frozen = [k for k, v in weights.items() if torch.equal(v, before[k])]
+            assert not frozen, f"{precision}: {part} weights did not change: {frozen}"
         assert all(np.isfinite(v) for rec in logs for v in rec.values())
         assert step.memory.tensors()["states"].dtype == torch.float32
         losses[precision] = [rec["loss"] for rec in logs]
