@@ -206,9 +206,8 @@ class OnnxModel(nn.Module):
             first = first_line(exc)
             raise ExportError(f"onnxruntime cannot load the ONNX model{where}: {first}") from None
         outputs = [o.name for o in self.session.get_outputs()]
-        self.log_var_head: str | None = "log_var" if "log_var" in outputs else None
-        """The graph output that holds ESP-VO's log-variance, or None (what
-        :func:`ramvo.model.inference.has_uncertainty_head` looks for)."""
+        self.uncertain = "log_var" in outputs
+        """Whether the graph has ESP-VO's log-variance output (as :attr:`ramvo.model.base.VOModel.uncertain`)."""
 
     @classmethod
     def from_model(cls, model: nn.Module, threads: int | None = None) -> "OnnxModel":
@@ -227,7 +226,7 @@ class OnnxModel(nn.Module):
 
     def forward_uncertain(self, pair: Any) -> tuple[InferenceOutput, torch.Tensor]:
         """Like :meth:`forward`, plus ESP-VO's log-variance ``[B, 6]`` of the normalised pose."""
-        if self.log_var_head is None:
+        if not self.uncertain:
             raise ExportError("this ONNX model has no log_var output; export a model with "
                               "the uncertainty head (espvo-small)")
         pose, locations, log_var = self._run(pair)

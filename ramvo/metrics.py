@@ -30,7 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import MetricsError
 from .geometry import relative
-from .report import finite
+from .tables import finite
 
 logger = logging.getLogger(__name__)
 

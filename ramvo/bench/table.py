@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from ..report import MISSING, format_number, format_params, format_percent, text_table
+from ..tables import MISSING, format_number, format_params, format_percent, text_table
 
 DATA_ROWS = ("preprocess", "synth")
 PIPELINE_ROWS = ("predict",)

@@ -111,7 +111,7 @@ def _pairs(args: argparse.Namespace) -> list[tuple[Path, Path]]:
 
 def format_text(dicts: list[dict[str, Any]], mean: dict[str, Any] | None) -> str:
     """Readable summary table, per-length tables and notes."""
-    from ramvo.report import format_number, text_table
+    from ramvo.tables import format_number, text_table
 
     header = ["pair", "poses"] + [h for _, h, _ in HEADLINE]
     rows = []

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..fileio import read_json, write_json
 from ..metrics import evaluate
-from ..report import finite
+from ..tables import finite
 from ..trajectory import write_kitti
 
 #: Metrics of a sequence set, in table order: (key, header, unit).

@@ -13,7 +13,7 @@ from ..configs import RamvoConfig
 from ..fileio import atomic_open
 from ..metrics import GAUSSIAN_COVERAGE
 from ..model.cost import data_fraction, param_counts
-from ..report import format_params, format_percent, markdown_table, plural
+from ..tables import format_params, format_percent, markdown_table, plural
 from .evaluation import ALL_KEYS, METRICS, UNCERTAINTY_KEYS
 from .presets import ExperimentPreset, config_override
 

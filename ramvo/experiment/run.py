@@ -28,7 +28,7 @@ from ..metrics import sigma_coverage
 from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
-from ..report import finite, plural
+from ..tables import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp

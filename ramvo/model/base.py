@@ -52,6 +52,9 @@ class VOModel(nn.Module, metaclass=ABCMeta):
     cfg: RamvoConfig
     whole_image: ClassVar[bool] = True
     """Whether one prediction reads every pixel of the pair (a baseline), not a few glimpses."""
+    uncertain: bool = False
+    """Whether the model also predicts the log-variance of its pose (ESP-VO's head): it then
+    answers ``forward_uncertain(pair) -> (output, log_var [B, 6])``."""
 
     @abstractmethod
     def infer(self, pair: torch.Tensor) -> RamvoOutput:

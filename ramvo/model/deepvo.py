@@ -204,6 +204,7 @@ class DeepVO(VOModel):
         self.lstm = nn.LSTM(self.feature_size, cfg.hidden, num_layers=2, batch_first=True)
         self.head = nn.Linear(cfg.hidden, POSE_DIM)
         self.log_var_head = nn.Linear(cfg.hidden, POSE_DIM) if uncertainty else None
+        self.uncertain = bool(uncertainty)
         self.reset_parameters()
 
     def reset_parameters(self) -> None:

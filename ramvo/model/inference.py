@@ -15,8 +15,10 @@ import torch.nn as nn
 
 
 def has_uncertainty_head(model: torch.nn.Module) -> bool:
-    """Whether ``model`` predicts the variance of its poses (ESP-VO's head, ``uncertainty=true``)."""
-    return getattr(model, "log_var_head", None) is not None
+    """Whether ``model`` predicts the variance of its poses (ESP-VO's head, ``uncertainty=true``):
+    what it declares in its ``uncertain`` attribute (:class:`ramvo.model.base.VOModel`, and the
+    ONNX engine's model)."""
+    return bool(getattr(model, "uncertain", False))
 
 
 def infer_batch(model: torch.nn.Module, batch: torch.Tensor) -> tuple[Any, torch.Tensor | None]:

@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import math
 from contextlib import nullcontext
-from typing import Any, Callable, ContextManager
+from typing import Any, Callable, ContextManager, NamedTuple
 
 import torch
 from torch import Tensor
 
 from ..configs import RamvoConfig
 from ..device import training_precision
+from ..model.inference import has_uncertainty_head
 from .losses import gaussian_nll, supervised_loss
 from .ppo import PPOMemory, ppo_refine
 from .reinforce import leave_one_out, normalise, reinforce_losses, reward_from_loss
@@ -41,21 +42,43 @@ def rollouts_of(cfg: Any) -> int:
     return int(getattr(cfg, "rollouts", 1)) if getattr(cfg, "model", "") == "ramvo" else 1
 
 
-class _Forward(torch.nn.Module):
-    """Wraps the model so that DDP sees a plain tuple of tensors.
+class TrainOutput(NamedTuple):
+    """What one training forward gives the update: tensors only (DDP finds them in a tuple).
 
-    The tuple ends with the predicted log-variance ``[B, 6]`` of a model with
-    the ESP-VO uncertainty head (``cfg.uncertainty``), an empty tensor otherwise.
+    Shapes for ``B`` pairs, ``K`` rollouts a pair and ``T`` glimpses (``B K`` rows where a
+    field is per rollout); a field a model does not have is an empty tensor.
     """
+
+    pose: Tensor
+    """``[B K, 6]`` the normalised relative pose of each rollout."""
+    log_probs: Tensor
+    """``[B K, T]`` log-probability of each glimpse location drawn (RAM-VO's policy)."""
+    baselines: Tensor
+    """``[B K, T]`` the baseliner's value estimates."""
+    states: Tensor
+    """``[B K, T, H]`` the core's states the locator acted on (PPO's memory)."""
+    actions: Tensor
+    """``[B K, T, 2]`` the locations drawn."""
+    stds: Tensor
+    """``[B K, T, 2]`` the policy's standard deviations."""
+    log_var: Tensor
+    """``[B, 6]`` ESP-VO's predicted log-variance (models with ``uncertain``), else empty."""
+    means: Tensor
+    """``[B K, T, 2]`` the policy's means."""
+    step_poses: Tensor
+    """``[B K, T-1, 6]`` the pose read after each earlier glimpse (``step_loss``), else empty."""
+
+
+class _Forward(torch.nn.Module):
+    """Wraps the model so that DDP sees a :class:`TrainOutput` (a tuple of tensors)."""
 
     def __init__(self, model: torch.nn.Module) -> None:
         super().__init__()
         self.model = model
-        cfg = getattr(model, "cfg", None)
-        self.uncertain = bool(getattr(cfg, "uncertainty", False))
-        self.rollouts = rollouts_of(cfg)
+        self.uncertain = has_uncertainty_head(model)
+        self.rollouts = rollouts_of(getattr(model, "cfg", None))
 
-    def forward(self, pair: Tensor) -> tuple[Tensor, ...]:
+    def forward(self, pair: Tensor) -> TrainOutput:
         if self.uncertain:
             out, log_var = self.model.forward_uncertain(pair)
         elif self.rollouts > 1:
@@ -64,8 +87,8 @@ class _Forward(torch.nn.Module):
         else:
             out = self.model(pair)
             log_var = out.pose.new_zeros(0)
-        return (out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var,
-                out.means, out.step_poses)
+        return TrainOutput(out.pose, out.log_probs, out.baselines, out.states, out.actions, out.stds, log_var,
+                           out.means, out.step_poses)
 
 
 def _default_fail(what: str) -> Exception:
@@ -86,7 +109,7 @@ class HybridStep:
         self,
         model: torch.nn.Module,
         cfg: RamvoConfig,
-        forward: Callable[[Tensor], tuple[Tensor, ...]] | None = None,
+        forward: Callable[[Tensor], TrainOutput] | None = None,
         grad_hook: Callable[[], None] | None = None,
         fail: Callable[[str], Exception] = _default_fail,
         guard: Callable[[], ContextManager[Any]] = nullcontext,
@@ -125,9 +148,8 @@ class HybridStep:
         """
         cfg = self.cfg
         with self.guard(), self._autocast(pair):
-            outputs = self.forward(pair)
-        pose, log_probs, baselines, states, actions, stds, log_var, means, step_poses = (
-            o.float() for o in outputs)
+            out = TrainOutput(*(o.float() for o in self.forward(pair)))
+        pose, log_probs, baselines, states, actions, stds, log_var, means, step_poses = out
         K = self.rollouts
         if K > 1:
             target = target.repeat_interleave(K, dim=0)

@@ -57,7 +57,7 @@ from ..geometry import rebase
 from ..metrics import evaluate
 from ..model.factory import build_model
 from ..progress import progress_bar
-from ..report import finite
+from ..tables import finite
 from ..trajectory import write_kitti
 from . import distributed as D
 from .step import HybridStep, _Forward

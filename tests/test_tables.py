@@ -1,4 +1,4 @@
-"""The shared number and table formats (``ramvo.report``)."""
+"""The shared number and table formats (``ramvo.tables``)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from ramvo.report import (
+from ramvo.tables import (
     finite,
     format_number,
     format_params,
