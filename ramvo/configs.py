@@ -303,6 +303,12 @@ class RamvoConfig:
         canonical = json.dumps(self.changed_fields(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha1(canonical.encode("utf-8")).hexdigest()[:8]
 
+    def section(self, name: str) -> dict[str, Any]:
+        """The fields of one section (:data:`SECTIONS`) and their values."""
+        if name not in SECTIONS:
+            raise ConfigError(f"unknown config section {name!r}; sections: {', '.join(SECTIONS)}")
+        return {key: getattr(self, key) for key in SECTIONS[name]}
+
     def describe(self) -> str:
         """One line: the preset's description (while the config is that preset), or a summary."""
         if self.name in DESCRIPTIONS and PRESETS.get(self.name) == self:
@@ -349,13 +355,28 @@ def _preset(name: str, description: str, **changes: Any) -> RamvoConfig:
 
 DESCRIPTIONS: dict[str, str] = {}
 
+# Section fragments the presets compose (one group of fields each; see SECTIONS).
+_PPO = dict(rl="ppo")
+"""RL: PPO with the paper's 20:1 refinement, instead of REINFORCE."""
+_NO_POLICY = dict(rl="none")
+_ANCHORED = dict(first_location="policy", anchored=True, std_init=0.03, std_max=0.1)
+"""Policy: an anchored learned policy that places every glimpse, with a narrow std."""
+_CPU_TRAINING = dict(batch_size=16, lr=3e-4, flip_augment=True, photometric_augment=0.1, val_every=1,
+                     num_workers=0)
+"""Training and data: small batches for a CPU, flips and photometric jitter, every epoch validated."""
+_WHOLE_IMAGE = dict(model="deepvo", glimpses=1, policy="center", first_location="center", rl="none",
+                    epochs=100, batch_size=8, lr=1e-4, val_every=5)
+"""Identity, glimpse and training of the whole-image baselines (DeepVO, ESP-VO)."""
+_QUARTER_INPUT = dict(hidden=256, height=180, width=600)
+"""Model: a quarter of the pixels and 256 LSTM units, for CPU budgets."""
+
 PRESETS: dict[str, RamvoConfig] = {
     cfg.name: cfg
     for cfg in (
         _preset("center-1", "observations table: 1 glimpse at the image centre, no RL",
-                glimpses=1, policy="center", first_location="center", rl="none"),
+                glimpses=1, policy="center", first_location="center", **_NO_POLICY),
         _preset("random-1", "observations table: 1 glimpse at a random location, no RL",
-                glimpses=1, policy="random", rl="none"),
+                glimpses=1, policy="random", **_NO_POLICY),
         _preset("glimpses-4", "observations table: 4 glimpses, policy trained with REINFORCE",
                 glimpses=4),
         _preset("glimpses-8",
@@ -364,39 +385,53 @@ PRESETS: dict[str, RamvoConfig] = {
         _preset("glimpses-12", "observations table: 12 glimpses, policy trained with REINFORCE",
                 glimpses=12),
         _preset("random-8", "observations table: 8 glimpses at random locations, no RL",
-                glimpses=8, policy="random", rl="none"),
+                glimpses=8, policy="random", **_NO_POLICY),
         _preset("spread-8", "observations table: 8 glimpses on a fixed spread layout (jittered in "
-                "training), no RL", glimpses=8, policy="spread", first_location="policy", rl="none"),
+                "training), no RL", glimpses=8, policy="spread", first_location="policy", **_NO_POLICY),
         _preset("ppo-256", "PPO table: 8 glimpses, PPO policy, 256 hidden units (2.97M params)",
-                hidden=256, rl="ppo"),
+                hidden=256, **_PPO),
         _preset("ppo-512", "PPO table: 8 glimpses, PPO policy, 512 hidden units (5.92M params)",
-                hidden=512, rl="ppo"),
+                hidden=512, **_PPO),
         _preset("ppo-1024", "PPO table: 8 glimpses, PPO policy, 1024 hidden units (16.54M params)",
-                hidden=1024, rl="ppo"),
+                hidden=1024, **_PPO),
         _preset("deepvo", "baseline: DeepVO (FlowNetS encoder + 2 LSTMs of 1000 units) on whole "
-                "frames, trained on pairs", model="deepvo", hidden=1000, glimpses=1, policy="center",
-                first_location="center", rl="none", epochs=100, batch_size=8, lr=1e-4, val_every=5),
+                "frames, trained on pairs", hidden=1000, **_WHOLE_IMAGE),
         _preset("deepvo-small", "baseline: DeepVO at 1/4 of the pixels (600x180) with 256 LSTM units, "
-                "for CPU budgets", model="deepvo", hidden=256, glimpses=1, policy="center",
-                first_location="center", rl="none", height=180, width=600, epochs=100, batch_size=8,
-                lr=1e-4, val_every=5),
+                "for CPU budgets", **_WHOLE_IMAGE, **_QUARTER_INPUT),
         _preset("espvo-small", "baseline: ESP-VO-style DeepVO-small with a log-variance head "
-                "trained by Gaussian NLL", model="deepvo", uncertainty=True, hidden=256, glimpses=1,
-                policy="center", first_location="center", rl="none", height=180, width=600,
-                epochs=100, batch_size=8, lr=1e-4, val_every=5),
+                "trained by Gaussian NLL", uncertainty=True, **_WHOLE_IMAGE, **_QUARTER_INPUT),
         _preset("anchored-256", "PPO 256 with an anchored policy that places all 8 glimpses, "
                 "2 rollouts a pair (leave-one-out advantage), 14 epochs on CPU",
-                hidden=256, rl="ppo", first_location="policy", anchored=True, std_init=0.03,
-                std_min=0.01, std_max=0.1, rollouts=2, batch_size=16, lr=3e-4, rl_lr=3e-5,
-                rl_start_epoch=4, epochs=14, flip_augment=True, photometric_augment=0.1,
-                val_every=1, num_workers=0),
+                hidden=256, **_PPO, **_ANCHORED, rollouts=2, rl_lr=3e-5, rl_start_epoch=4, epochs=14,
+                **_CPU_TRAINING),
         _preset("demo", "small and fast: 4 glimpses placed by an anchored policy, H=256, quarter "
                 "resolution (300x90), PPO in the last epoch (CPU demo on synthetic data)",
-                hidden=256, glimpses=4, height=90, width=300, rl="ppo", first_location="policy",
-                anchored=True, std_init=0.03, std_max=0.1, rl_start_epoch=6, epochs=7, batch_size=8,
-                lr=5e-4, rl_lr=1e-5, flip_augment=True, val_every=7, num_workers=0),
+                hidden=256, glimpses=4, height=90, width=300, **_PPO, **_ANCHORED, rl_start_epoch=6,
+                epochs=7, batch_size=8, lr=5e-4, rl_lr=1e-5, flip_augment=True, val_every=7, num_workers=0),
     )
 }
+
+#: The fields of :class:`RamvoConfig` by what they belong to; every field is in one section.
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "identity": ("name", "model"),
+    "model": ("hidden", "height", "width", "init", "uncertainty"),
+    "glimpse": ("glimpses", "patch", "scales", "glimpse_norm"),
+    "policy": ("policy", "first_location", "anchored", "std_init", "std_min", "std_max"),
+    "rl": ("rl", "rl_lr", "rl_start_epoch", "rollouts", "ppo_updates", "ppo_clip", "ppo_memory",
+           "entropy_coef"),
+    "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
+                 "step_loss", "val_every", "seed", "num_workers", "precision"),
+    "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment"),
+    "prediction": ("predict_rollouts", "predict_seed"),
+}
+
+
+def section_of(field: str) -> str:
+    """The section of a config field (see :data:`SECTIONS`)."""
+    for section, names in SECTIONS.items():
+        if field in names:
+            return section
+    raise ConfigError(f"unknown config key {field!r}; valid keys: {', '.join(field_names())}")
 
 
 def preset_names() -> list[str]:
@@ -460,6 +495,6 @@ def get_config(name: str, overrides: Iterable[str] = ()) -> RamvoConfig:
 
 
 __all__ = [
-    "RamvoConfig", "PRESETS", "DESCRIPTIONS", "get_config", "parse_override", "field_names",
+    "RamvoConfig", "PRESETS", "DESCRIPTIONS", "SECTIONS", "section_of", "get_config", "parse_override", "field_names",
     "preset_names", "MODELS", "POLICIES", "FIRST_LOCATIONS", "RL_ALGORITHMS", "INITS",
 ]

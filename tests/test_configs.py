@@ -199,3 +199,16 @@ def test_deepvo_presets_have_no_attention():
         assert (cfg.model, cfg.policy, cfg.rl) == ("deepvo", "center", "none")
     with pytest.raises(ConfigError, match="no attention"):
         get_config("glimpses-8", ["model=deepvo"])
+
+
+def test_every_field_is_in_one_section_and_configs_prints_them_by_section():
+    from ramvo.configs import SECTIONS, RamvoConfig, field_names, section_of
+
+    listed = [f for names in SECTIONS.values() for f in names]
+    assert sorted(listed) == sorted(field_names()) and len(listed) == len(set(listed))
+    assert section_of("ppo_clip") == "rl" and RamvoConfig().section("prediction") == {
+        "predict_rollouts": 1, "predict_seed": 0}
+    text = run_cli("configs", "anchored-256").stdout
+    headers = [line for line in text.splitlines() if line.startswith("[")]
+    assert headers == [f"[{s}]" for s in SECTIONS]
+    assert text.index("[rl]") < text.index("\nrollouts ") < text.index("[training]")

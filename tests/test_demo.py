@@ -58,3 +58,17 @@ def test_beating_constant_motion_needs_drift_and_translation_rpe() -> None:
     short = {**const, "t_rel": None, "r_rel": None}
     assert _beats({**better, "t_rel": None, "r_rel": None}, short)
     assert not _beats({**better, "t_rel": None, "r_rel": None, "rpe_rot": 1.5}, short)
+
+
+def test_readme_demo_table_is_the_committed_results_file() -> None:
+    """The README's demo figures are those of docs/runs/demo/results.json, to the printed digit."""
+    root = Path(__file__).resolve().parents[1]
+    res = json.loads((root / "docs" / "runs" / "demo" / "results.json").read_text())
+    readme = (root / "README.md").read_text()
+    for label, key in (("RAM-VO (demo config)", "ramvo"), ("constant motion", "constant_motion")):
+        line = next(ln for ln in readme.splitlines() if ln.startswith(label) and any(c.isdigit() for c in ln))
+        printed = [float(v) for v in line[len(label):].split()]
+        r = res[key]
+        expected = [round(r["t_rel"], 2), round(r["r_rel"], 2), round(r["ate"], 2), round(r["rpe_trans"], 3),
+                    round(r["rpe_rot"], 3)]
+        assert printed == expected, (label, printed, expected)

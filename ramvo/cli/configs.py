@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ramvo.configs import PRESETS, get_config
+    from ramvo.configs import PRESETS, SECTIONS, get_config
     from ramvo.errors import ConfigError
 
     if args.name is None:
@@ -44,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     changed = f" with {' '.join(args.overrides)}" if args.overrides else ""
     print(f"# {cfg.name}{changed}: {cfg.describe()} (hash {cfg.config_hash()})")
     width = max(len(key) for key in data)
-    for key, value in data.items():
-        print(f"{key:<{width}} = {value}")
+    for section, keys in SECTIONS.items():
+        print(f"[{section}]")
+        for key in keys:
+            print(f"{key:<{width}} = {data[key]}")
     return 0
