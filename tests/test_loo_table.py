@@ -81,3 +81,51 @@ def test_the_loo_plot_names_seeds_and_missing_drives_and_refuses_no_recipe(tmp_p
     assert png.stat().st_size > 10_000
     with pytest.raises(PlotError, match="no recipes"):
         plot_loo({"a": []}, {}, tmp_path / "none.png")
+
+
+@pytest.fixture(scope="module")
+def loo_root(tmp_path_factory) -> Path:
+    """Four tiny rendered drives named like the shared subset's (00, 02, 05, 07)."""
+    from ramvo.synth import synthesize
+
+    root = tmp_path_factory.mktemp("loo-root")
+    synthesize(root, ["00", "02", "05", "07"], 8, seed=5, workers=2)
+    return root
+
+
+def _history(run: Path) -> list[dict]:
+    drop = ("cpu_seconds", "seconds", "wall_seconds", "time")
+    return [{k: v for k, v in json.loads(line).items() if k not in drop and not k.endswith("_s")}
+            for line in (run / "history.jsonl").read_text().splitlines()]
+
+
+def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, tmp_path: Path):
+    """`ramvo experiment --preset loo` trains fold 07 exactly as scripts/run_loo.sh's `ramvo train`
+    call does (same config, same split, same figures to the last digit), then tables it with
+    constant motion's row."""
+    from conftest import run_cli, tiny_overrides
+
+    sets = [a for o in tiny_overrides() for a in ("--set", o)]
+    proc = run_cli("experiment", "--preset", "loo", "--recipe", "anchored-step1", "--data", loo_root,
+                   "--out", tmp_path / "loo", "--folds", "07", "--epochs", 2, *sets, "--no-progress",
+                   timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| anchored-step1 | 07 | 2 |" in proc.stdout and "| constant motion | 07 |" in proc.stdout
+    shell = run_cli("train", "--config", "anchored-256", "--set", "step_loss=1", "--data", loo_root,
+                    "--split", "loo-07", "--out", tmp_path / "shell", "--epochs", 2, "--set", "budget_cpu_s=360",
+                    *sets, "--no-progress", timeout=600)
+    assert shell.returncode == 0, shell.stderr[-2000:]
+    ours = tmp_path / "loo" / "anchored-step1" / "loo-07"
+    assert (ours / "done").exists() and json.loads((tmp_path / "loo" / "results.json").read_text())["folds"]
+    assert _history(ours) == _history(tmp_path / "shell")
+    again = run_cli("experiment", "--preset", "loo", "--recipe", "anchored-step1", "--data", loo_root,
+                    "--out", tmp_path / "loo", "--folds", "07", "--epochs", 2, *sets, "--no-progress")
+    assert again.returncode == 0 and _history(ours) == _history(tmp_path / "shell")  # done: not retrained
+
+
+def test_a_pretrained_recipe_needs_its_pretraining(tmp_path: Path):
+    from conftest import refused, run_cli
+
+    proc = run_cli("experiment", "--preset", "loo", "--recipe", "kitti-subset", "--data", tmp_path,
+                   "--out", tmp_path / "o")
+    assert "--init-from" in refused(proc, "experiment")

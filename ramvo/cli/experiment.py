@@ -18,6 +18,7 @@ PRESETS_HELP = {
     "uncertainty": "DeepVO-small against ESP-VO-small (log-variance head, Gaussian NLL)",
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
     "budget": "8 learned, 8 random, 1 centred glimpses and DeepVO-small at equal training CPU time",
+    "loo": "a recipe (--recipe) left out one drive at a time on the shared KITTI subset (00, 02, 05, 07)",
 }
 
 
@@ -39,6 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start every run of CONFIG from the weights of CKPT (a .pt file or a bundled "
                         "name), e.g. a pretraining; repeatable. `--set CONFIG:key=value` overrides one "
                         "config's field")
+    p.add_argument("--recipe", default=None, metavar="NAME",
+                   help="with --preset loo: the recipe (kitti-subset, the bundled weights'; anchored, "
+                        "anchored-step1, anchored-step1-static, deepvo-small); --init-from CKPT names the "
+                        "pretraining a pretrained recipe fine-tunes, --set budget_cpu_s=S a fold's budget "
+                        "(default 360)")
+    p.add_argument("--folds", nargs="+", default=None, metavar="XX",
+                   help="with --preset loo: only these held-out drives (default 00 02 05 07)")
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
                    help="only these configs of the preset (default: all), e.g. to run a table in parts")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
@@ -55,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
     from ramvo.errors import ExperimentError
     from ramvo.experiment import ExperimentOptions, run_experiment
     from ramvo.predict import resolve_checkpoint
+
+    if args.preset == "loo":
+        return _run_loo(args)
+    if args.recipe is not None or args.folds is not None:
+        raise ExperimentError("--recipe and --folds belong to --preset loo")
 
     init_from = {}
     for text in args.init_from:
@@ -85,6 +98,39 @@ def run(args: argparse.Namespace) -> int:
     print(f"{res.preset.name}: {runs} ({res.trained} trained or resumed, {reused} reused), "
           f"{baselines}, wall time {_duration(res.seconds)}; "
           f"results in {res.files['md']}, {res.files['csv'].name}, {res.files['json'].name}")
+    return 0
+
+
+def _run_loo(args: argparse.Namespace) -> int:
+    """``--preset loo``: train the recipe's folds (resumable), then write and print the table."""
+    from pathlib import Path
+
+    from ramvo.data.splits import SHARED_SUBSET
+    from ramvo.errors import ExperimentError
+    from ramvo.experiment.loo import loo_table, run_loo
+    from ramvo.fileio import atomic_open, write_json
+    from ramvo.plots.loo import plot_loo
+    from ramvo.predict import resolve_checkpoint
+
+    if args.recipe is None:
+        raise ExperimentError("--preset loo needs --recipe NAME (e.g. kitti-subset)")
+    if len(args.init_from) > 1 or any("=" in t for t in args.init_from):
+        raise ExperimentError("--preset loo takes one --init-from CKPT: the pretraining its recipe fine-tunes")
+    out = Path(args.out)
+    seeds = [None, *range(1, args.seeds)]  # seed 0 is the config's: its folder has no suffix
+    run_loo(args.recipe, Path(args.data), out, seeds, tuple(args.folds or SHARED_SUBSET),
+            init_from=resolve_checkpoint(args.init_from[0]) if args.init_from else None,
+            overrides=tuple(args.overrides), cache_dir=Path(args.cache) if args.cache else None,
+            progress=not args.no_progress, max_batches_per_epoch=args.max_batches, epochs=args.epochs or 1000)
+    table = loo_table(out, Path(args.data))
+    with atomic_open(out / "loo.md") as fh:
+        fh.write(table.markdown)
+    write_json(out / "results.json", {"recipe": args.recipe, "data": args.data, "folds": table.rows,
+                                      "recipes": table.summary, "constant_motion": table.constant})
+    plot_loo(table.summary, table.curves, out / "loo.png", constant=table.constant,
+             title="Leave one out: train on three of 00, 02, 05, 07, validate on the fourth")
+    print(table.markdown, end="")
+    print(f"loo: results in {out / 'loo.md'}, results.json, loo.png")
     return 0
 
 
