@@ -45,8 +45,13 @@ log = logging.getLogger(__name__)
 __all__ = ["ENGINES", "GEOMETRIES", "PredictOptions", "PredictSummary", "open_odometry", "run_predict",
            "frames_camera"]
 
-#: Inference engines: eager PyTorch, or onnxruntime on the exported graph (CPU).
-ENGINES = ("torch", "onnx")
+#: Inference engines: eager PyTorch, onnxruntime on the exported graph (CPU; the same poses to
+#: 1e-4), or auto: onnxruntime on the CPU for sequences long enough to repay its export.
+ENGINES = ("auto", "torch", "onnx")
+#: ``auto`` takes onnxruntime for more frames than this (or a video that does not say how many):
+#: its export costs about 2 s at load and it saves about 7 ms a frame end to end (2-core AMD EPYC,
+#: 45 against 66 frames/s: ``ramvo bench --pipeline``).
+AUTO_ONNX_FRAMES = 400
 #: Where rotation and translation direction come from: the learned model alone, or the
 #: essential matrix of KLT tracks with the learned model's step length (:mod:`ramvo.epipolar`).
 GEOMETRIES = ("learned", "epipolar")
@@ -78,7 +83,7 @@ class PredictOptions:
     batch_size: int = 8
     rollouts: int | None = None
     seed: int | None = None
-    engine: str = "torch"
+    engine: str = "auto"
     device: str = "cpu"
     progress: bool = True
     threads: int | None = None
@@ -134,6 +139,16 @@ def frames_camera(source: FrameSource, calib: str | os.PathLike[str] | None) -> 
     return camera, f"calibration {path} ({where}): {camera.describe()}"
 
 
+def choose_engine(engine: str, device: str, frames: int | None) -> str:
+    """The engine ``auto`` stands for: onnxruntime on the CPU for more than
+    :data:`AUTO_ONNX_FRAMES` frames (or an unknown count), else PyTorch."""
+    if engine != "auto":
+        return engine
+    if device != "cpu":
+        return "torch"
+    return "onnx" if frames is None or frames > AUTO_ONNX_FRAMES else "torch"
+
+
 def model_threads() -> int:
     """The default threads of the forward pass: the cores this process may use, less one."""
     try:
@@ -175,7 +190,8 @@ def run_predict(o: PredictOptions) -> PredictSummary:
     fps = o.fps if o.fps is not None else source.fps
 
     torch.set_num_threads(o.threads or model_threads())
-    vo = open_odometry(o.checkpoint, o.engine, o.device, o.rollouts, o.seed, camera)
+    vo = open_odometry(o.checkpoint, choose_engine(o.engine, o.device, source.total), o.device, o.rollouts,
+                       o.seed, camera)
     if sig is not None and not vo.has_uncertainty:
         raise PredictError(f"--sigma-out: the model of {o.checkpoint} predicts no uncertainty "
                            "(train a config with uncertainty=true, e.g. espvo-small)")

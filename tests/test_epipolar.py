@@ -80,3 +80,33 @@ def test_frames_of_another_size_than_the_calibration_are_refused(tiny_run, drive
     engine = EpipolarOdometry(vo, Camera(640, 240, 300.0, 300.0, 320.0, 120.0))
     with pytest.raises(PredictError, match="calibration is for 640x240 frames"):
         engine.predict(drive.frames[:3])
+
+
+def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path):
+    """Without a calibration, frames of the model's camera size use that camera (said); frames of
+    another size are refused with one line naming --calib, before anything is written."""
+    import shutil
+
+    import cv2
+    from conftest import refused, run_cli
+
+    ckpt = tiny_run / "checkpoints" / "last.pt"
+    plain = tmp_path / "plain"
+    shutil.copytree(tiny_data / "sequences" / "02" / "image_0", plain)
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "t.txt",
+                   "--geometry", "epipolar", "--pairs-out", tmp_path / "pairs.csv", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert "the epipolar engine uses" in proc.stderr and "epipolar geometry on" in proc.stderr
+    rows = (tmp_path / "pairs.csv").read_text().splitlines()
+    assert rows[0] == "pair,geometric,tracks,inliers,step_m" and len(rows) == 12  # 11 pairs
+    small = tmp_path / "small"
+    small.mkdir()
+    for p in sorted(plain.glob("*.png"))[:3]:
+        cv2.imwrite(str(small / p.name), cv2.resize(cv2.imread(str(p)), (640, 200)))
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", small, "--out", tmp_path / "s.txt",
+                   "--geometry", "epipolar", "--no-progress")
+    assert "--calib" in refused(proc, "predict", str(small))
+    assert not (tmp_path / "s.txt").exists()
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "u.txt",
+                   "--pairs-out", tmp_path / "p2.csv", "--no-progress")
+    assert "--geometry epipolar" in refused(proc, "predict")

@@ -100,3 +100,13 @@ def test_prefetch_thread_ends_with_its_consumer():
     gen.close()
     assert threading.active_count() == before
     assert len(seen) < 10  # it stopped working ahead
+
+
+def test_auto_engine_takes_onnx_for_long_sequences_on_the_cpu():
+    from ramvo.pipeline import AUTO_ONNX_FRAMES, choose_engine
+
+    assert choose_engine("auto", "cpu", 160) == "torch"
+    assert choose_engine("auto", "cpu", AUTO_ONNX_FRAMES + 1) == "onnx"
+    assert choose_engine("auto", "cpu", None) == "onnx"  # a video that does not say: likely long
+    assert choose_engine("auto", "cuda", 5000) == "torch"
+    assert choose_engine("torch", "cpu", 5000) == "torch" and choose_engine("onnx", "cpu", 10) == "onnx"
