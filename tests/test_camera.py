@@ -313,9 +313,11 @@ def test_cli_predict_reads_the_calib_txt_beside_the_frames(clips, tiny_ckpt, tmp
     assert beside.returncode == 0, beside.stderr
     assert "warning" not in beside.stderr
     assert f"calibration {images / 'calib.txt'} (beside the frames)" in beside.stderr
-    given = ramvo("predict", "--checkpoint", tiny_ckpt, "--images", images, "--out", tmp_path / "b.txt",
-                  "--calib", images / "calib.txt", "--no-progress")
-    assert given.returncode == 0, given.stderr
+    from ramvo.pipeline import PredictOptions, run_predict
+
+    given = run_predict(PredictOptions(checkpoint=str(tiny_ckpt), images=str(images), out=str(tmp_path / "b.txt"),
+                                       calib=str(images / "calib.txt"), engine="torch", progress=False))
+    assert given.notes[0].endswith(f"(--calib): {WIDE.describe()}")
     assert (tmp_path / "a.txt").read_text() == (tmp_path / "b.txt").read_text()
 
 

@@ -118,9 +118,12 @@ def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, 
     ours = tmp_path / "loo" / "anchored-step1" / "loo-07"
     assert (ours / "done").exists() and json.loads((tmp_path / "loo" / "results.json").read_text())["folds"]
     assert _history(ours) == _history(tmp_path / "shell")
-    again = run_cli("experiment", "--preset", "loo", "--recipe", "anchored-step1", "--data", loo_root,
-                    "--out", tmp_path / "loo", "--folds", "07", "--epochs", 2, *sets, "--no-progress")
-    assert again.returncode == 0 and _history(ours) == _history(tmp_path / "shell")  # done: not retrained
+    # a second call finds the fold done and trains nothing
+    stamp = (ours / "history.jsonl").stat().st_mtime_ns
+    from ramvo.experiment.loo import run_loo
+
+    run_loo("anchored-step1", loo_root, tmp_path / "loo", folds=("07",), overrides=tiny_overrides(), epochs=2)
+    assert (ours / "history.jsonl").stat().st_mtime_ns == stamp
 
 
 def test_a_pretrained_recipe_needs_its_pretraining(tmp_path: Path):

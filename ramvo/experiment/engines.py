@@ -123,7 +123,8 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
 
 FIGURES = (("t_rel", "t_rel %", 1), ("r_rel", "r_rel deg/100m", 2), ("ate", "ATE m", 2),
            ("rpe_trans", "RPE m", 3), ("rpe_rot", "RPE deg", 3), ("scale_err", "scale err", 3),
-           ("yaw_0.1-0.25", "yaw 0.1-0.25", 2), ("yaw_0.25-0.5", "yaw 0.25-0.5", 2), ("slow_ratio", "slow", 2))
+           ("yaw_0-0.1", "yaw <0.1", 2), ("yaw_0.1-0.25", "yaw 0.1-0.25", 2), ("yaw_0.25-0.5", "yaw 0.25-0.5", 2),
+           ("yaw_0.5-1", "yaw 0.5-1", 2), ("yaw_>1", "yaw >1", 2), ("slow_ratio", "slow", 2))
 
 
 def summarise_engines(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
