@@ -37,6 +37,10 @@ _EXPORTS: dict[str, str] = {
     "get_config": "ramvo.configs",
     "RamVO": "ramvo.model.ramvo",
     "Odometry": "ramvo.predict",
+    "EpipolarOdometry": "ramvo.epipolar",
+    "PredictOptions": "ramvo.pipeline",
+    "run_predict": "ramvo.pipeline",
+    "load_model": "ramvo.loading",
 }
 
 __all__ = ["__version__", *_EXPORTS]
