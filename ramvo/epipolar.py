@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 import logging
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
@@ -34,7 +34,7 @@ from .data.camera import Camera
 from .errors import PredictError
 from .geometry import integrate, pose_to_vector, vector_to_pose
 from .prefetch import prefetch
-from .predict import Odometry, Prediction
+from .predict import Odometry, Prediction, pair_batches
 from .progress import progress_bar
 
 log = logging.getLogger(__name__)
@@ -144,19 +144,6 @@ class EpipolarOdometry:
         self.tracker = ClassicalVO(K, settings.tracking)
         self.reset()
 
-    # the model's attributes that front ends read
-    @property
-    def config(self):  # type: ignore[no-untyped-def]
-        return self.vo.config
-
-    @property
-    def model_fps(self) -> float:
-        return self.vo.model_fps
-
-    @property
-    def has_uncertainty(self) -> bool:
-        return self.vo.has_uncertainty
-
     def frame_step(self, fps: float | None) -> int:
         return self.vo.frame_step(fps)
 
@@ -175,6 +162,11 @@ class EpipolarOdometry:
                 f"frames are {gray.shape[1]}x{gray.shape[0]} but the calibration is for {self.camera.width}x"
                 f"{self.camera.height} frames; give the calibration of frames of this size"
             )
+
+    def _geometry(self, prev: np.ndarray, cur: np.ndarray) -> MotionEstimate:
+        """The essential-matrix estimate of a pair of decoded frames."""
+        p0, p1 = self.tracker.track(prev, cur)
+        return estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
 
     def _step_length(self, learned: np.ndarray) -> float:
         length = float(np.linalg.norm(learned[:3, 3]))
@@ -203,15 +195,15 @@ class EpipolarOdometry:
             return gray, vo._prepare_gray(gray, vo._where(frame, i))  # noqa: SLF001
 
         prev: list[np.ndarray | None] = [None]
+        estimates: list[MotionEstimate] = []
 
-        def track(item: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, MotionEstimate | None]:
+        def track(item: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+            """The model input of a frame, its pair's estimate kept in order (this thread only)."""
             gray, inp = item
-            est = None
             if prev[0] is not None:
-                p0, p1 = self.tracker.track(prev[0], gray)
-                est = estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
+                estimates.append(self._geometry(prev[0], gray))
             prev[0] = gray
-            return inp, est
+            return inp
 
         it = iter(enumerate(frames))
         first = next(it, None)
@@ -220,24 +212,11 @@ class EpipolarOdometry:
         head = [track(decode(first))]
         stream = itertools.chain(head, prefetch(prefetch(it, decode, depth), track, depth))
         vectors: list[np.ndarray] = []
-        estimates: list[MotionEstimate] = []
-        pending: list[np.ndarray] = []
-        last: np.ndarray | None = None
-        n = 0
+        count = [0]
         with progress_bar(total=total, disable=not progress, unit="frame", desc="predict") as bar:
-            for inp, est in stream:
-                n += 1
-                if last is not None:
-                    pending.append(np.stack([last, inp]))
-                    assert est is not None
-                    estimates.append(est)
-                last = inp
-                if len(pending) == batch_size:
-                    vectors.append(vo._run(pending)[0])  # noqa: SLF001
-                    pending = []
-                bar.update(1)
-            if pending:
-                vectors.append(vo._run(pending)[0])  # noqa: SLF001
+            for batch in pair_batches(stream, batch_size, count, bar.update):
+                vectors.append(vo._run(batch)[0])  # noqa: SLF001
+        n = count[0]
         if n < 2:
             raise PredictError(f"need at least 2 frames to estimate motion, got {n}")
         learned_vec = np.concatenate(vectors)
@@ -272,14 +251,9 @@ class EpipolarOdometry:
         inp = vo._prepare_gray(gray, vo._where(frame, self._count))  # noqa: SLF001
         self._count += 1
         if self._prev_gray is not None and self._prev_input is not None:
-            p0, p1 = self.tracker.track(self._prev_gray, gray)
-            est = estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
+            est = self._geometry(self._prev_gray, gray)
             learned = vector_to_pose(vo._run([np.stack([self._prev_input, inp])])[0][0])  # noqa: SLF001
             rel, _ = join_motion(learned, est, self._step_length(learned))
             self._pose = self._pose @ rel
         self._prev_gray, self._prev_input = gray, inp
         return self._pose.copy()
-
-    def with_settings(self, **changes: object) -> "EpipolarOdometry":
-        """A copy with other :class:`EpipolarSettings`."""
-        return EpipolarOdometry(self.vo, self.camera, replace(self.settings, **changes))  # type: ignore[arg-type]

@@ -209,10 +209,8 @@ def run_predict(o: PredictOptions) -> PredictSummary:
         engine = EpipolarOdometry(vo, camera, EpipolarSettings(scale=o.scale))
     try:
         pred = engine.predict(source, batch_size=o.batch_size, progress=o.progress, total=source.total, fps=fps)
-    except DataError as exc:
+    except (DataError, PredictError) as exc:
         raise frames_error(source, exc) from None
-    except PredictError as exc:
-        raise (frames_error(source, exc) if source.kind == "video" else exc) from None
     if source.short:
         notes.append(f"warning: video {source.path} announces {source.total} frames but only "
                      f"{source.decoded} could be decoded (a truncated or damaged file?)")

@@ -34,7 +34,7 @@ import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import torch
@@ -69,6 +69,28 @@ log = logging.getLogger(__name__)
 
 #: Checkpoints shipped inside the package (``ramvo/weights/NAME.pt``).
 PRETRAINED = ("kitti-subset",)
+
+
+def pair_batches(inputs: Iterable[np.ndarray], batch_size: int, count: list[int] | None = None,
+                 on_frame: Callable[[int], object] | None = None) -> Iterator[list[np.ndarray]]:
+    """The consecutive pairs ``[2, H, W]`` of the model inputs ``inputs``, ``batch_size`` at a
+    time (the last batch shorter); ``count[0]`` counts the inputs and ``on_frame(1)`` is called
+    for each (a progress bar's ``update``)."""
+    pending: list[np.ndarray] = []
+    prev: np.ndarray | None = None
+    for cur in inputs:
+        if count is not None:
+            count[0] += 1
+        if prev is not None:
+            pending.append(np.stack([prev, cur]))
+        prev = cur
+        if len(pending) == batch_size:
+            yield pending
+            pending = []
+        if on_frame is not None:
+            on_frame(1)
+    if pending:
+        yield pending
 
 
 def pretrained_path(name: str) -> Path:
@@ -288,22 +310,12 @@ class Odometry:
         vectors: list[np.ndarray] = []
         locations: list[np.ndarray] = []
         sigmas: list[np.ndarray] = []
-        pending: list[np.ndarray] = []
-        prev: np.ndarray | None = None
-        n = 0
+        count = [0]
         bar = progress_bar(total=total, disable=not progress, unit="frame", desc="predict")
         with bar:
-            for cur in self.prepared(frames):
-                n += 1
-                if prev is not None:
-                    pending.append(np.stack([prev, cur]))
-                prev = cur
-                if len(pending) == batch_size:
-                    self._collect(self._run(pending), vectors, locations, sigmas)
-                    pending = []
-                bar.update(1)
-            if pending:
-                self._collect(self._run(pending), vectors, locations, sigmas)
+            for batch in pair_batches(self.prepared(frames), batch_size, count, bar.update):
+                self._collect(self._run(batch), vectors, locations, sigmas)
+        n = count[0]
         if n < 2:
             raise PredictError(f"need at least 2 frames to estimate motion, got {n}")
         rel = np.concatenate(vectors)

@@ -37,7 +37,7 @@ Frame = Union[Path, np.ndarray]
 """What a source yields: an image path, or a decoded gray frame ``uint8 [H, W]``."""
 
 __all__ = ["Frame", "FrameSource", "open_frames", "iter_video", "video_frame_count", "video_rate",
-           "image_size"]
+           "image_size", "frames_error"]
 
 
 def image_size(path: Path) -> tuple[int, int]:
@@ -144,12 +144,6 @@ class FrameSource:
             self.decoded += 1
             yield frame
 
-    def name(self, index: int) -> str:
-        """How frame ``index`` is named in a message."""
-        if self.files is not None:
-            return str(self.files[index])
-        return f"#{index} of video {self.path}"
-
     @property
     def short(self) -> bool:
         """Whether a video decoded fewer frames than it announced (after iterating)."""
@@ -208,7 +202,7 @@ def open_frames(images: str | os.PathLike[str] | None = None, video: str | os.Pa
                        total=video_frame_count(path), fps=video_rate(path))
 
 
-def frames_error(source: FrameSource, exc: DataError) -> PredictError:
+def frames_error(source: FrameSource, exc: DataError | PredictError) -> PredictError:
     """A prediction error of ``source`` naming the video (its frames have no file names)."""
     if source.kind == "video":
         return PredictError(f"video {source.path}: {exc}")

@@ -102,11 +102,9 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
         gt = seq.poses[: len(frames)]
         camera = camera_from_projection(seq.P0, image_size(frames[0]), f"drive {drive}: P0")
         vo = Odometry.from_checkpoint(ckpt, camera=camera)
-        learned = None
         for engine in engines:
             if engine == "learned":
-                learned = vo.predict(frames)
-                poses = learned.poses
+                poses = vo.predict(frames).poses
             elif engine.startswith("epipolar"):
                 scale = "smooth" if engine.endswith("smooth") else "pair"
                 pred = EpipolarOdometry(vo, camera, EpipolarSettings(scale=scale)).predict(frames)
