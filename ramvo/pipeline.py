@@ -48,10 +48,11 @@ __all__ = ["ENGINES", "GEOMETRIES", "PredictOptions", "PredictSummary", "open_od
 #: Inference engines: eager PyTorch, onnxruntime on the exported graph (CPU; the same poses to
 #: 1e-4), or auto: onnxruntime on the CPU for sequences long enough to repay its export.
 ENGINES = ("auto", "torch", "onnx")
-#: ``auto`` takes onnxruntime for more frames than this (or a video that does not say how many):
-#: its export costs about 2 s at load and it saves about 7 ms a frame end to end (2-core AMD EPYC,
-#: 45 against 66 frames/s: ``ramvo bench --pipeline``).
-AUTO_ONNX_FRAMES = 400
+#: ``auto`` takes onnxruntime for more frames than this (or a video that does not say how many).
+#: Measured on a 2-core AMD EPYC (07, 160 frames): onnx ran 45.4 -> 66.2 frames/s end to end
+#: (``ramvo bench --pipeline``), 6.9 ms a frame less, but the whole command took 2.2 s longer
+#: (10.2 against 8.0 s), so its export costs about 3.3 s: it pays from about 480 frames.
+AUTO_ONNX_FRAMES = 500
 #: Where rotation and translation direction come from: the learned model alone, or the
 #: essential matrix of KLT tracks with the learned model's step length (:mod:`ramvo.epipolar`).
 GEOMETRIES = ("learned", "epipolar")

@@ -60,8 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seed of the rollouts' draws (default: the checkpoint's predict_seed)")
     p.add_argument("--engine", choices=["auto", "torch", "onnx"], default="auto",
                    help="inference engine: torch (PyTorch), onnx (onnxruntime on the exported model, CPU "
-                        "only, the same poses to 1e-4, faster per frame but 2 s to export), or auto "
-                        "(default: onnx on the CPU for more than 400 frames, else torch)")
+                        "only, the same poses to 1e-4, faster per frame but about 3 s to export), or auto "
+                        "(default: onnx on the CPU for more than 500 frames, else torch)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="where the torch engine runs")
     p.add_argument("--threads", type=int, default=None, metavar="N",
                    help="threads of the forward pass (default: the CPU cores less one, which decode, "
