@@ -41,6 +41,9 @@ _EXPORTS: dict[str, str] = {
     "PredictOptions": "ramvo.pipeline",
     "run_predict": "ramvo.pipeline",
     "load_model": "ramvo.loading",
+    "Calibration": "ramvo.calibration",
+    "fit_calibration": "ramvo.calibration",
+    "calibrate_checkpoint": "ramvo.calibration",
 }
 
 __all__ = ["__version__", *_EXPORTS]

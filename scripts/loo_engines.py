@@ -1,12 +1,15 @@
 """The prediction engines on the drives a leave-one-out harness left out.
 
-    python scripts/loo_engines.py RECIPE_DIR --data $RAMVO_KITTI --out DIR [--checkpoint last.pt]
+    python scripts/loo_engines.py RECIPE_DIR --data $RAMVO_KITTI --out DIR [--checkpoint last.pt] [--calibrate]
 
 RECIPE_DIR holds the folds of one recipe and seed (loo-00, loo-02, loo-05, loo-07 from
 scripts/run_loo.sh). Each held-out drive XX is predicted with the fold's checkpoint
 (default last.pt: no epoch chosen by the held-out drive) by RAM-VO alone, the epipolar
 engine (step lengths per pair, and smoothed), classical VO with ground-truth scale and
-constant motion (ramvo.experiment.engines). Writes DIR/results.json and DIR/engines.md.
+constant motion (ramvo.experiment.engines); with --calibrate also RAM-VO alone calibrated
+on the other folds (ramvo.experiment.loo.calibrate_folds: each fold's output calibration
+fitted on the other three folds' held-out drives; written as loo-XX/checkpoints/calibrated.pt).
+Writes DIR/results.json and DIR/engines.md.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import json
 from pathlib import Path
 
 from ramvo.experiment.engines import ENGINE_ROWS, engine_rows, format_engines
+from ramvo.experiment.loo import CALIBRATED, calibrate_folds
 from ramvo.fileio import write_json
 
 LOO_DRIVES = ("00", "02", "05", "07")
@@ -27,16 +31,28 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="the KITTI-layout root the folds trained on")
     ap.add_argument("--out", type=Path, required=True, help="folder for results.json and engines.md")
     ap.add_argument("--checkpoint", default="last.pt", help="checkpoint of each fold (default last.pt)")
-    ap.add_argument("--engines", nargs="+", default=list(ENGINE_ROWS), choices=list(ENGINE_ROWS),
-                    help="engines to run (default all)")
+    ap.add_argument("--engines", nargs="+", default=[e for e in ENGINE_ROWS if e != "calibrated"],
+                    choices=list(ENGINE_ROWS), help="engines to run (default all; calibrated with --calibrate)")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="calibrate each fold on the other folds' held-out drives and add its row")
+    ap.add_argument("--axes", default="rotation", choices=["rotation", "yaw", "all"],
+                    help="with --calibrate: the components that get a gain (default rotation)")
     ap.add_argument("--folds", nargs="+", default=list(LOO_DRIVES), help="held-out drives (default all four)")
     args = ap.parse_args()
     folds = {d: args.recipe / f"loo-{d}" / "checkpoints" / args.checkpoint for d in args.folds}
     train = {d: [o for o in LOO_DRIVES if o != d] for d in args.folds}
-    rows = engine_rows(folds, args.data, train, args.engines)
+    calibrated, cals = None, {}
+    if args.calibrate:
+        cals = calibrate_folds(args.recipe, args.data, args.axes, checkpoint=args.checkpoint, folds=args.folds)
+        calibrated = {d: folds[d].with_name(CALIBRATED) for d in args.folds}
+        engines = list(dict.fromkeys([args.engines[0], "calibrated", *args.engines[1:]]))
+    else:
+        engines = args.engines
+    rows = engine_rows(folds, args.data, train, engines, calibrated=calibrated)
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "results.json", {"recipe": str(args.recipe), "checkpoint": args.checkpoint,
-                                          "data": str(args.data), "rows": rows})
+                                          "data": str(args.data), "rows": rows,
+                                          "calibrations": {d: c.to_dict() for d, c in cals.items()}})
     table = format_engines(rows)
     (args.out / "engines.md").write_text(table)
     print(table)

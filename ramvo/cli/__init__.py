@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("ramvo.cli.experiment", "run a paper table (configs x seeds) and write its results"),
     "plot": ("ramvo.cli.plot", "the paper's figures: glimpses, heatmap, trajectories, training"),
     "bench": ("ramvo.cli.bench", "measure parameters, MACs, latency, throughput, training rate"),
+    "calibrate": ("ramvo.cli.calibrate", "fit a checkpoint's output calibration on drives it did not train on"),
     "export": ("ramvo.cli.export", "export a checkpoint to ONNX"),
 }
 

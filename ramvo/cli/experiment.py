@@ -19,6 +19,8 @@ PRESETS_HELP = {
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
     "budget": "8 learned, 8 random, 1 centred glimpses and DeepVO-small at equal training CPU time",
     "loo": "a recipe (--recipe) left out one drive at a time on the shared KITTI subset (00, 02, 05, 07)",
+    "pretrain": "a synthetic pretraining (--recipe synth-gt or synth-gt-wide) on streets along real drives' "
+                "poses (--data: KITTI's poses/)",
 }
 
 
@@ -44,11 +46,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --preset loo: the recipe (kitti-subset, the bundled weights'; anchored, "
                         "anchored-step1, anchored-step1-static, deepvo-small); --init-from CKPT names the "
                         "pretraining a pretrained recipe fine-tunes, --set budget_cpu_s=S a fold's budget "
-                        "(default 360)")
+                        "(default 360). With --preset pretrain: the pretraining (synth-gt, the bundled "
+                        "weights'; synth-gt-wide)")
+    p.add_argument("--streets", default=None, metavar="DIR",
+                   help="with --preset pretrain: the folder of the rendered streets, shared by every "
+                        "pretraining (default OUT/streets)")
     p.add_argument("--folds", nargs="+", default=None, metavar="XX",
                    help="with --preset loo: only these held-out drives (default 00 02 05 07)")
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
-                   help="only these configs of the preset (default: all), e.g. to run a table in parts")
+                   help="only these configs of the preset (default: all), e.g. to run a table in parts; "
+                        "with --preset pretrain: one config to train instead of the pretraining's own")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
                    help="where the runs train (auto: a CUDA GPU when there is one)")
     p.add_argument("--cache", default=None, help="preprocessing cache folder "
@@ -66,8 +73,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.preset == "loo":
         return _run_loo(args)
+    if args.preset == "pretrain":
+        return _run_pretrain(args)
     if args.recipe is not None or args.folds is not None:
-        raise ExperimentError("--recipe and --folds belong to --preset loo")
+        raise ExperimentError("--recipe and --folds belong to --preset loo (--recipe also to --preset pretrain)")
+    if args.streets is not None:
+        raise ExperimentError("--streets belongs to --preset pretrain")
 
     init_from = {}
     for text in args.init_from:
@@ -131,6 +142,29 @@ def _run_loo(args: argparse.Namespace) -> int:
              title="Leave one out: train on three of 00, 02, 05, 07, validate on the fourth")
     print(table.markdown, end="")
     print(f"loo: results in {out / 'loo.md'}, results.json, loo.png")
+    return 0
+
+
+def _run_pretrain(args: argparse.Namespace) -> int:
+    """``--preset pretrain``: render the streets a pretraining needs, then train it (both resumable)."""
+    from pathlib import Path
+
+    from ramvo.errors import ExperimentError
+    from ramvo.experiment.pretraining import PRETRAININGS, run_pretraining
+
+    if args.recipe is None:
+        raise ExperimentError(f"--preset pretrain needs --recipe NAME ({', '.join(PRETRAININGS)})")
+    if args.folds is not None or args.init_from:
+        raise ExperimentError("--folds and --init-from belong to --preset loo, not --preset pretrain")
+    if len(args.configs) > 1:
+        raise ExperimentError("--preset pretrain trains one config: give --configs at most one NAME")
+    res = run_pretraining(args.recipe, Path(args.data), Path(args.out),
+                          streets=Path(args.streets) if args.streets else None, overrides=tuple(args.overrides),
+                          config=args.configs[0] if args.configs else None,
+                          cache_dir=Path(args.cache) if args.cache else None, progress=not args.no_progress,
+                          max_batches_per_epoch=args.max_batches, epochs=args.epochs)
+    print(f"pretrain: {args.recipe} trained {len(res.history)} epochs; its weights: {res.last_checkpoint} "
+          f"(fine-tune them with --preset loo --recipe kitti-subset --init-from {res.last_checkpoint})")
     return 0
 
 

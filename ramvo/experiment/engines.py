@@ -38,6 +38,7 @@ SLOW_FRACTION = 0.6
 #: The engines, in the table's order: name -> label.
 ENGINE_ROWS = {
     "learned": "RAM-VO alone",
+    "calibrated": "RAM-VO alone, calibrated on the other folds",
     "epipolar": "epipolar + RAM-VO scale (pair)",
     "epipolar-smooth": "epipolar + RAM-VO scale (smooth)",
     "classical-gt": "classical VO, ground-truth scale",
@@ -86,13 +87,19 @@ def _figures(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
 
 
 def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives: Mapping[str, Sequence[str]],
-                engines: Sequence[str] = tuple(ENGINE_ROWS), max_frames: int | None = None) -> list[dict[str, Any]]:
+                engines: Sequence[str] = tuple(e for e in ENGINE_ROWS if e != "calibrated"),
+                max_frames: int | None = None,
+                calibrated: Mapping[str, str | Path] | None = None) -> list[dict[str, Any]]:
     """One row a (held-out drive, engine): ``folds`` maps drive XX to the checkpoint trained
     without it, ``train_drives`` XX to the drives that checkpoint trained on (the constant
-    motion's mean step); every drive is read from the KITTI-layout ``data``."""
+    motion's mean step), ``calibrated`` XX to that checkpoint calibrated on the other folds
+    (engine ``calibrated``: :func:`ramvo.experiment.loo.calibrate_folds`); every drive is read
+    from the KITTI-layout ``data``."""
     unknown = [e for e in engines if e not in ENGINE_ROWS]
     if unknown:
         raise ExperimentError(f"unknown engine {unknown[0]!r}; choose from {', '.join(ENGINE_ROWS)}")
+    if "calibrated" in engines and (calibrated is None or set(calibrated) != set(folds)):
+        raise ExperimentError("engine 'calibrated' needs each fold's calibrated checkpoint")
     rows: list[dict[str, Any]] = []
     for drive, ckpt in folds.items():
         seq = read_sequence(data, drive)
@@ -105,6 +112,8 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
         for engine in engines:
             if engine == "learned":
                 poses = vo.predict(frames).poses
+            elif engine == "calibrated":
+                poses = Odometry.from_checkpoint(calibrated[drive], camera=camera).predict(frames).poses  # type: ignore[index]
             elif engine.startswith("epipolar"):
                 scale = "smooth" if engine.endswith("smooth") else "pair"
                 pred = EpipolarOdometry(vo, camera, EpipolarSettings(scale=scale)).predict(frames)
@@ -114,8 +123,9 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
             else:
                 train = [read_sequence(data, d).poses for d in train_drives[drive]]
                 poses = constant_motion(len(frames), mean_step_length([p for p in train if p is not None]))
+            used = calibrated[drive] if engine == "calibrated" else ckpt  # type: ignore[index]
             rows.append({"drive": drive, "engine": engine, "label": ENGINE_ROWS[engine], "frames": len(frames),
-                         "checkpoint": str(ckpt), **_figures(gt, poses)})
+                         "checkpoint": str(used), **_figures(gt, poses)})
     return rows
 
 

@@ -21,6 +21,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..baselines.classical import gt_step_lengths
+from ..calibration import Calibration, calibrate_checkpoint, nested_calibrations, predict_drives
 from ..baselines.constant import constant_motion, mean_step_length
 from ..configs import RamvoConfig, get_config
 from ..data.splits import SHARED_SUBSET
@@ -31,7 +32,7 @@ from ..train.trainer import TrainOptions, train
 from ..trajectory import read_kitti
 
 __all__ = ["Recipe", "RECIPES", "KEYS", "LAST", "recipe_config", "fold_dir", "run_loo", "fold_row", "seed_base",
-           "mean_figures", "constant_rows", "speed_figures", "loo_table"]
+           "mean_figures", "constant_rows", "speed_figures", "loo_table", "calibrate_folds", "CALIBRATED"]
 
 KEYS = (("val_t_rel", "t_rel %", 1), ("val_r_rel", "r_rel deg/100m", 1), ("val_ate", "ATE m", 2),
         ("val_rpe_trans", "RPE m", 3), ("val_rpe_rot", "RPE deg", 3))
@@ -97,7 +98,8 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
     r = _recipe(recipe)
     if r.pretrained and init_from is None:
         raise ExperimentError(f"recipe {recipe!r} fine-tunes a pretraining: give its checkpoint "
-                              "(--init-from CKPT, e.g. scripts/pretrain_synth.sh's last.pt)")
+                              "(--init-from CKPT: the checkpoints/last.pt of `ramvo experiment --preset pretrain "
+                              "--recipe synth-gt`)")
     unknown = [f for f in folds if f not in SHARED_SUBSET]
     if unknown:
         raise ExperimentError(f"unknown fold {unknown[0]!r}; the folds are {', '.join(SHARED_SUBSET)}")
@@ -115,6 +117,33 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
                 (d / "done").touch()
             done.append(d)
     return done
+
+
+CALIBRATED = "calibrated.pt"
+"""The name of a fold's checkpoint calibrated on the other folds (:func:`calibrate_folds`)."""
+
+
+def calibrate_folds(recipe_dir: Path, data: Path, axes: str = "rotation", offset: bool = False,
+                    checkpoint: str = "last.pt", folds: Sequence[str] = SHARED_SUBSET) -> dict[str, Calibration]:
+    """Calibrate each fold of one recipe and seed (``RECIPE_DIR/loo-XX``) on the **other** folds'
+    held-out drives: each fold's ``checkpoint`` predicts the drive it left out, and fold XX's
+    calibration is fitted on the other folds' predictions of theirs (no drive XX anywhere, and no
+    drive a model trained on). Writes ``loo-XX/checkpoints/calibrated.pt`` and returns the
+    calibrations by held-out drive."""
+    truths: dict[str, np.ndarray] = {}
+    preds: dict[str, np.ndarray] = {}
+    ckpts = {}
+    for fold in folds:
+        ckpts[fold] = Path(recipe_dir) / f"loo-{fold}" / "checkpoints" / checkpoint
+        if not ckpts[fold].is_file():
+            raise ExperimentError(f"fold {fold} of {recipe_dir} has no {checkpoint}: train it first")
+        t, p = predict_drives(ckpts[fold], data, [fold])
+        truths.update(t)
+        preds.update(p)
+    cals = nested_calibrations(truths, preds, axes, offset)
+    for fold, cal in cals.items():
+        calibrate_checkpoint(ckpts[fold], ckpts[fold].with_name(CALIBRATED), cal)
+    return cals
 
 
 # ------------------------------------------------------------------ the table

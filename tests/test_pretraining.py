@@ -1,0 +1,86 @@
+"""ramvo.experiment.pretraining: the synthetic pretraining as a preset of `ramvo experiment`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import KITTI_POSES, needs_poses, refused, run_cli, tiny_overrides
+
+from ramvo.data.splits import SHARED_SUBSET
+from ramvo.experiment.pretraining import PRETRAININGS, pretraining_config
+
+
+def _history(run: Path) -> list[dict]:
+    drop = ("cpu_seconds", "seconds", "wall_seconds", "time")
+    return [{k: v for k, v in json.loads(line).items() if k not in drop and not k.endswith("_s")}
+            for line in (run / "history.jsonl").read_text().splitlines()]
+
+
+def test_no_pretraining_renders_a_drive_of_the_shared_subset():
+    for p in PRETRAININGS.values():
+        assert not set(p.drives) & set(SHARED_SUBSET), p.name
+        assert p.val and not set(p.train) & set(p.val), p.name
+
+
+def test_the_bundled_pretraining_is_the_shell_scripts_config():
+    """synth-gt is what scripts/pretrain_synth.sh trained: anchored-256 with step_loss=1, 14 epochs
+    on the split train=04,06,09:val=10: the committed run's config but for its CPU budget (2,400 s
+    when it was started; a budget only ends a run, and the rerun without one matched it)."""
+    p = PRETRAININGS["synth-gt"]
+    assert (p.split, p.epochs) == ("train=04,06,09:val=10", 14)
+    committed = json.loads((Path(__file__).resolve().parents[1] / "docs" / "runs" / "pretrain-synth"
+                            / "config.json").read_text())
+    assert pretraining_config("synth-gt", ["budget_cpu_s=2400"]).to_dict() == committed
+
+
+@needs_poses
+def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path):
+    """`--preset pretrain` renders a street along each drive's poses and trains on them exactly as
+    `ramvo train --split train=04,06,09:val=10` on the same folder; a second call renders and
+    trains nothing."""
+    poses = tmp_path / "poses"
+    poses.mkdir()
+    for drive in PRETRAININGS["synth-gt"].drives:  # the first 6 poses of each drive
+        lines = (KITTI_POSES / f"{drive}.txt").read_text().splitlines()[:6]
+        (poses / f"{drive}.txt").write_text("\n".join(lines) + "\n")
+    sets = [a for o in tiny_overrides() for a in ("--set", o)]
+    proc = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
+                   "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress", timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    streets = tmp_path / "pre" / "streets"
+    assert sorted(p.name for p in (streets / "poses").iterdir()) == ["04.txt", "06.txt", "09.txt", "10.txt"]
+    assert len(list((streets / "sequences" / "09" / "image_0").glob("*.png"))) == 6
+    shell = run_cli("train", "--config", "anchored-256", "--set", "step_loss=1", "--data", streets,
+                    "--split", "train=04,06,09:val=10", "--out", tmp_path / "shell", "--epochs", 1, *sets,
+                    "--no-progress", timeout=600)
+    assert shell.returncode == 0, shell.stderr[-2000:]
+    ours = tmp_path / "pre"
+    assert len(_history(ours)) == 1 and _history(ours) == _history(tmp_path / "shell")
+    frame = streets / "sequences" / "04" / "image_0" / "000000.png"
+    stamps = (frame.stat().st_mtime_ns, (ours / "history.jsonl").stat().st_mtime_ns)
+    again = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
+                    "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress", timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert (frame.stat().st_mtime_ns, (ours / "history.jsonl").stat().st_mtime_ns) == stamps
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--recipe", "nope"], ["unknown pretraining", "synth-gt"]),
+    ([], ["--recipe"]),
+    (["--recipe", "synth-gt", "--folds", "07"], ["--folds"]),
+])
+def test_the_pretrain_preset_refuses_bad_arguments(tmp_path: Path, args: list[str], words: list[str]):
+    proc = run_cli("experiment", "--preset", "pretrain", "--data", tmp_path, "--out", tmp_path / "o", *args)
+    message = refused(proc, "experiment")
+    assert all(w in message for w in words), message
+
+
+def test_missing_poses_are_named_with_the_folder_to_give(tmp_path: Path):
+    (tmp_path / "04.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
+    proc = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", tmp_path,
+                   "--out", tmp_path / "o")
+    message = refused(proc, "experiment")
+    assert "06.txt, 09.txt, 10.txt" in message and "kitti-poses" in message, message
+    assert not (tmp_path / "o" / "streets").exists()
