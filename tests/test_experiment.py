@@ -47,7 +47,7 @@ def experiments(tiny_data: Path, cache_dir: Path, tmp_path_factory: pytest.TempP
 def test_preset_writes_results_and_reuses_runs(name, experiments, tiny_data, cache_dir):
     out, res = experiments[name]
     preset = EXPERIMENTS[name]
-    n_rows = (len(preset.configs) + len(preset.baselines)) * 2  # x {train, test}
+    n_rows = len(preset.entries) * 2  # x {train, test}
     assert len(res.rows) == n_rows
     assert {r["status"] for r in res.runs} == {"trained"}
     assert len(res.runs) == len(preset.configs)
@@ -150,8 +150,16 @@ def test_baselines_preset_notes_gt_scale(experiments):
     out, res = experiments["baselines"]
     assert "ground truth" in res.markdown and "classical VO (GT scale)" in res.markdown
     kinds = {s["config"]: s["kind"] for s in res.summary}
-    assert kinds == {"ppo-256": "ramvo", "deepvo-small": "deepvo", "classical": "baseline",
-                     "constant": "baseline", "zero": "baseline"}
+    assert kinds == {"ppo-256": "ramvo", "ppo-256+epipolar": "ramvo", "deepvo-small": "deepvo",
+                     "classical": "baseline", "constant": "baseline", "zero": "baseline"}
+    # the epipolar row: the same run's step lengths, the essential matrix's rotation, every pixel read
+    assert "| RAM-VO (PPO 256) + epipolar geometry |" in res.markdown
+    epi = next(s for s in res.summary if s["config"] == "ppo-256+epipolar")
+    learned = next(s for s in res.summary if s["config"] == "ppo-256")
+    assert epi["data_fraction"] == 1.0 and learned["data_fraction"] < 0.5 and epi["params"] == learned["params"]
+    assert epi["test_rpe_rot"] != learned["test_rpe_rot"]
+    run = Path(res.runs[0]["run"])
+    assert (run / "epipolar" / "pred" / "02.txt").exists() and (run / "epipolar" / "evaluation.json").exists()
     zero = next(s for s in res.summary if s["config"] == "zero")
     const = next(s for s in res.summary if s["config"] == "constant")
     assert zero["params"] == 0 and zero["n_seeds"] == 1 and zero["test_ate_std"] is None

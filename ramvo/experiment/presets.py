@@ -43,18 +43,27 @@ class ExperimentPreset:
     """Row names that differ from :data:`LABELS` in this table."""
     overrides: tuple[str, ...] = ()
     """``key=value`` config overrides of this table, applied to every config before ``--set``."""
+    geometry: tuple[str, ...] = ()
+    """Configs whose runs are also predicted by the epipolar engine (rows ``CONFIG+epipolar``:
+    the essential matrix's rotation and direction, the run's step lengths)."""
     compute_plot: bool = False
     """Also draw validation error against training CPU time (``compute.png``), with the baselines'
     figures on the same validation sequences as reference lines."""
 
     def label(self, key: str) -> str:
+        base, sep, _ = key.partition(EPIPOLAR)
+        if sep:
+            return f"{self.label(base)} + epipolar geometry"
         return self.labels.get(key, LABELS.get(key, key))
 
     @property
     def entries(self) -> tuple[str, ...]:
-        """Configurations then baselines: the rows of the table, in order."""
-        return (*self.configs, *self.baselines)
+        """Configurations, their epipolar rows, then baselines: the rows of the table, in order."""
+        return (*self.configs, *(c + EPIPOLAR for c in self.geometry if c in self.configs), *self.baselines)
 
+
+EPIPOLAR = "+epipolar"
+"""The suffix of a config's row predicted by the epipolar engine."""
 
 BUDGET_CPU_S = 3600
 """Training CPU seconds (all threads) each model gets in the ``budget`` table; ``--set
@@ -91,7 +100,7 @@ EXPERIMENTS: dict[str, ExperimentPreset] = {
         ExperimentPreset(
             "baselines", "RAM-VO against its baselines (cf. paper Table V)",
             ("ppo-256", "deepvo-small"), BASELINES,
-            labels={"ppo-256": "RAM-VO (PPO 256)"},
+            labels={"ppo-256": "RAM-VO (PPO 256)"}, geometry=("ppo-256",),
         ),
     )
 }
@@ -110,5 +119,5 @@ def get_experiment(name: str) -> ExperimentPreset:
     return EXPERIMENTS[name]
 
 
-__all__ = ["BASELINES", "LABELS", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "config_override",
+__all__ = ["BASELINES", "LABELS", "EPIPOLAR", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "config_override",
            "get_experiment"]

@@ -54,7 +54,9 @@ PRETRAININGS: dict[str, Pretraining] = {p.name: p for p in (
                 "14 epochs, 2,590 updates"),
     Pretraining("synth-gt-wide", ("04", "06", "08", "09"), ("10",), 6, overrides=("step_loss=1", "rl_start_epoch=2"),
                 description="08 as well: 7,030 pairs, 2.4x the motion and 2.5x the gentle curves (0.1-0.5 deg a frame: 1,934 against 778); 6 epochs, "
-                "2,640 updates (2 % more than synth-gt), the policy trained from update 880 (synth-gt: 740)"),
+                "2,640 updates (2 % more than synth-gt), the policy trained from update 880 (synth-gt: 740). In 154 "
+                "frames of 08 (3.8 %, most in 13-62, where its ground truth drops 2 m) the camera is over 0.3 m "
+                "off its height above the synthetic road: unrealistic views, exact motion"),
 )}
 
 

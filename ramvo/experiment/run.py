@@ -17,10 +17,12 @@ from ..baselines.constant import constant_motion, mean_step_length, zero_motion
 from ..checkpoint import load_checkpoint
 from ..configs import RamvoConfig, get_config, parse_override
 from ..data.cache import build_cache
+from ..data.camera import camera_from_projection
 from ..data.dataset import PairDataset
 from ..data.kitti import list_sequences, read_sequence
 from ..data.splits import SPLITS, get_split
 from ..data.targets import integrate_targets
+from ..epipolar import EpipolarOdometry, EpipolarSettings
 from ..errors import CheckpointError, ExperimentError
 from ..fileio import atomic_open, check_output_dir, read_json, write_json
 from ..geometry import rebase
@@ -28,11 +30,12 @@ from ..metrics import sigma_coverage
 from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
+from ..sources import image_size
 from ..tables import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
-from .presets import ExperimentPreset, config_override, get_experiment
+from .presets import EPIPOLAR, ExperimentPreset, config_override, get_experiment
 from .report import SETS, format_markdown, result_rows, summarise, write_csv
 
 log = logging.getLogger(__name__)
@@ -261,6 +264,25 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
     return results
 
 
+def _evaluate_epipolar(run: _Run, opts: ExperimentOptions, names: Sequence[str],
+                       gt: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """Metrics of every sequence of ``names`` predicted by the epipolar engine with the run's final
+    checkpoint (its step lengths), each sequence with its own camera (``calib.txt``)."""
+    last = run.folder / "checkpoints" / "last.pt"
+    settings = EpipolarSettings()
+    key = {"config_hash": run.config.config_hash(), "checkpoint": stamp(last), "engine": "epipolar",
+           "settings": asdict(settings)}
+    ev = Evaluator(run.folder / "epipolar", key, gt)
+
+    def predict(name: str) -> np.ndarray:
+        seq = read_sequence(opts.data, name)
+        camera = camera_from_projection(seq.P0, image_size(seq.frames[0]), f"sequence {name}: P0")
+        vo = Odometry.from_checkpoint(last, camera=camera, device=opts.device)
+        return EpipolarOdometry(vo, camera, settings).predict(seq.frames).poses
+
+    return ev.evaluate(names, predict)
+
+
 def _evaluate_baseline(name: str, folder: Path, data: Path, names: Sequence[str],
                        gt: Mapping[str, np.ndarray], step: float) -> dict[str, dict[str, Any]]:
     if name == "classical":
@@ -362,6 +384,11 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
                         "init_from": None if run.init is None else str(run.init),
                         "init_cpu_seconds": run.init_cpu_seconds})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
+        if run.key in preset.geometry:
+            log.info("%s seed %d: the epipolar engine", run.key, run.seed)
+            configs.setdefault(run.key + EPIPOLAR, run.config)
+            per_sequence += _per_sequence(run.key + EPIPOLAR, run.seed, sets,
+                                          _evaluate_epipolar(run, opts, names, gt))
     # the compute plot's reference lines: the baselines on the validation sequences as well
     val = [n for n in split.val if n in gt] if preset.compute_plot else []
     references: dict[str, dict[str, float | None]] = {}
