@@ -84,3 +84,25 @@ def test_missing_poses_are_named_with_the_folder_to_give(tmp_path: Path):
     message = refused(proc, "experiment")
     assert "06.txt, 09.txt, 10.txt" in message and "kitti-poses" in message, message
     assert not (tmp_path / "o" / "streets").exists()
+
+
+def test_the_bundled_pretraining_weights_are_synth_gt_after_14_epochs():
+    """ramvo/weights/synth-gt.pt (the --init-from of the bundled recipe) is the synth-gt preset's
+    run: its config, 14 epochs and 2,590 updates, the committed history's validation figures."""
+    from ramvo.checkpoint import load_checkpoint
+    from ramvo.predict import resolve_checkpoint
+
+    state = load_checkpoint(resolve_checkpoint("synth-gt"))
+    assert state["config"] == pretraining_config("synth-gt").to_dict()
+    assert (state["epoch"], state["step"]) == (14, 2590) and "opt_sup" not in state
+    committed = [json.loads(line) for line in (Path(__file__).resolve().parents[1] / "docs" / "runs"
+                                               / "pretrain-synth" / "history-e14.jsonl").read_text().splitlines()]
+    assert [r["val_rpe_trans"] for r in state["history"]] == [r["val_rpe_trans"] for r in committed]
+
+
+def test_the_loo_preset_takes_one_seed_without_seeds(tmp_path: Path):
+    proc = run_cli("experiment", "--preset", "loo", "--recipe", "anchored", "--data", tmp_path, "--out",
+                   tmp_path / "o", "--seed", 2, "--seeds", 3)
+    assert "--seed S takes one seed" in refused(proc, "experiment")
+    proc = run_cli("experiment", "--preset", "table2", "--data", tmp_path, "--out", tmp_path / "o", "--seed", 2)
+    assert "--seed" in refused(proc, "experiment")

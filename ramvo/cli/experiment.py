@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--streets", default=None, metavar="DIR",
                    help="with --preset pretrain: the folder of the rendered streets, shared by every "
                         "pretraining (default OUT/streets)")
+    p.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="with --preset loo: train only seed S (into RECIPE-seedS; 0 into RECIPE), "
+                        "e.g. to run seeds in parallel processes")
     p.add_argument("--folds", nargs="+", default=None, metavar="XX",
                    help="with --preset loo: only these held-out drives (default 00 02 05 07)")
     p.add_argument("--configs", nargs="+", default=[], metavar="NAME",
@@ -75,8 +78,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_loo(args)
     if args.preset == "pretrain":
         return _run_pretrain(args)
-    if args.recipe is not None or args.folds is not None:
-        raise ExperimentError("--recipe and --folds belong to --preset loo (--recipe also to --preset pretrain)")
+    if args.recipe is not None or args.folds is not None or args.seed is not None:
+        raise ExperimentError("--recipe, --seed and --folds belong to --preset loo (--recipe also to --preset pretrain)")
     if args.streets is not None:
         raise ExperimentError("--streets belongs to --preset pretrain")
 
@@ -128,7 +131,11 @@ def _run_loo(args: argparse.Namespace) -> int:
     if len(args.init_from) > 1 or any("=" in t for t in args.init_from):
         raise ExperimentError("--preset loo takes one --init-from CKPT: the pretraining its recipe fine-tunes")
     out = Path(args.out)
-    seeds = [None, *range(1, args.seeds)]  # seed 0 is the config's: its folder has no suffix
+    if args.seed is not None and (args.seed < 0 or args.seeds != 1):
+        raise ExperimentError("--seed S takes one seed S >= 0; leave out --seeds with it")
+    seeds: list[int | None] = [None, *range(1, args.seeds)]  # seed 0 is the config's: its folder has no suffix
+    if args.seed is not None:
+        seeds = [args.seed or None]
     run_loo(args.recipe, Path(args.data), out, seeds, tuple(args.folds or SHARED_SUBSET),
             init_from=resolve_checkpoint(args.init_from[0]) if args.init_from else None,
             overrides=tuple(args.overrides), cache_dir=Path(args.cache) if args.cache else None,
@@ -154,8 +161,8 @@ def _run_pretrain(args: argparse.Namespace) -> int:
 
     if args.recipe is None:
         raise ExperimentError(f"--preset pretrain needs --recipe NAME ({', '.join(PRETRAININGS)})")
-    if args.folds is not None or args.init_from:
-        raise ExperimentError("--folds and --init-from belong to --preset loo, not --preset pretrain")
+    if args.folds is not None or args.init_from or args.seed is not None:
+        raise ExperimentError("--folds, --seed and --init-from belong to --preset loo, not --preset pretrain")
     if len(args.configs) > 1:
         raise ExperimentError("--preset pretrain trains one config: give --configs at most one NAME")
     res = run_pretraining(args.recipe, Path(args.data), Path(args.out),
