@@ -206,10 +206,21 @@ def test_cli_prints_table_and_wall_time(experiments, tiny_data, cache_dir, capsy
             "--cache", str(cache_dir), "--device", "cpu", "--no-progress", "--max-batches", "1"]
     for o in OVERRIDES:
         argv += ["--set", o]
-    assert main(argv) == 0
+    import sys
+
+    saved = sys.argv
+    sys.argv = ["ramvo", *argv]  # what the console script sees
+    try:
+        assert main(argv) == 0
+    finally:
+        sys.argv = saved
     text = capsys.readouterr().out
     assert "| 1 glimpse at center |" in text and "| 12 glimpses |" in text
     assert "6 runs (0 trained or resumed, 6 reused)" in text and "wall time" in text
+    # results.md names the command that made it, and its results.json
+    made = (out / "results.md").read_text().splitlines()[4]
+    assert made.startswith("Made by `ramvo experiment --preset table2 --data ") and "results.json" in made
+    assert json.loads((out / "results.json").read_text())["command"].endswith("--set lr=0.001")
 
 
 def test_default_split(tiny_data, tmp_path):

@@ -68,6 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import shlex
+    import sys
     from pathlib import Path
 
     from ramvo.errors import ExperimentError
@@ -104,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         cache_dir=Path(args.cache) if args.cache else None,
         progress=not args.no_progress,
         max_batches_per_epoch=args.max_batches,
+        command="ramvo " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["experiment"] else None,
     ))
     print(res.markdown)
     reused = len(res.runs) - res.trained

@@ -161,6 +161,9 @@ def format_markdown(info: Mapping[str, Any], summary: Sequence[Mapping[str, Any]
         + (f"; only {', '.join(info['configs'])} of the preset" if info.get("partial") else "") + "."
     )
     lines.append("")
+    if info.get("command"):
+        lines += [f"Made by `{info['command']}`; these figures are its `results.json` (and `results.csv`) beside "
+                  "this file.", ""]
 
     def lead(e: Mapping[str, Any]) -> list[str]:
         return [str(e["label"]), format_params(e["params"]), format_percent(e["data_fraction"], ".2f")]

@@ -76,6 +76,8 @@ class ExperimentOptions:
     cache_dir: Path | None = None
     progress: bool = True
     max_batches_per_epoch: int | None = None  # smoke tests
+    command: str | None = None
+    """The command line that ran it, written at the head of ``results.md``."""
 
 
 @dataclass
@@ -416,6 +418,7 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
         "constant_step_m": step,
         "configs": list(preset.configs),
         "partial": preset.configs != get_experiment(preset.name).configs,
+        "command": opts.command,
     }
     markdown = format_markdown(info, summary, per_sequence, preset)
     files = {"csv": out / "results.csv", "json": out / "results.json", "md": out / "results.md"}
