@@ -49,3 +49,20 @@ def test_engine_rows_on_a_rendered_drive(tiny_run, tiny_data):
     # the epipolar engine's steps are the learned model's: the same scale error
     assert by["epipolar"]["scale_err"] == pytest.approx(by["learned"]["scale_err"], rel=1e-6)
     assert "| 02 | RAM-VO alone |" in format_engines(rows)
+
+
+def test_format_seeds_gives_each_seed_the_mean_over_seeds_and_the_paired_difference():
+    from ramvo.experiment.engines import format_seeds
+
+    def rows(alone: list[float], calibrated: list[float]) -> list[dict]:
+        out = []
+        for drive, a, c in zip(("00", "02"), alone, calibrated):
+            out += [{"drive": drive, "engine": "learned", "label": "RAM-VO alone", "t_rel": a, "ate": 2 * a},
+                    {"drive": drive, "engine": "calibrated", "label": "calibrated", "t_rel": c, "ate": 2 * c}]
+        return out
+
+    md = format_seeds({"s0": rows([10.0, 30.0], [8.0, 26.0]), "s1": rows([20.0, 40.0], [19.0, 35.0])})
+    assert "| s0 | RAM-VO alone | 20.0 | - | 40.00 |" in md and "| s1 | calibrated | 27.0 |" in md
+    # over seeds: 20 and 30 -> 25.0 ± 7.1; calibrated 17 and 27; the paired differences -3 and -3
+    assert "| RAM-VO alone | 25.0 ± 7.1 | - | 50.00 ± 14.14 |" in md
+    assert "| Δ calibrated | -3.0 ± 0.0 | - | -6.00 ± 0.00 |" in md

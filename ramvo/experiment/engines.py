@@ -29,7 +29,7 @@ from ..predict import Odometry
 from ..sources import image_size
 
 __all__ = ["ENGINE_ROWS", "YAW_BANDS_DEG", "motion_readout", "engine_rows", "summarise_engines",
-           "format_engines"]
+           "format_engines", "format_seeds"]
 
 #: Bands of true yaw a frame (degrees) in which read/true yaw is reported.
 YAW_BANDS_DEG = ((0.0, 0.1), (0.1, 0.25), (0.25, 0.5), (0.5, 1.0), (1.0, float("inf")))
@@ -167,3 +167,42 @@ def format_engines(rows: Sequence[Mapping[str, Any]]) -> str:
               "true yaw is A-B deg a frame; slow: read / true step where the car moves under "
               f"{SLOW_FRACTION:g} of the drive's median step."]
     return "\n".join(lines) + "\n"
+
+
+def format_seeds(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
+    """The markdown of several seeds' :func:`engine_rows` (``runs``: a name, e.g. the recipe and
+    seed, -> its rows): each seed's means over its drives, then per engine the mean over the
+    seeds ± their standard deviation, and the paired difference of each engine from the first
+    (the same folds: the seeds' mean difference ± its standard deviation)."""
+    def cell(v: Any, digits: int) -> str:
+        return "-" if v is None else f"{v:.{digits}f}"
+
+    head = " | ".join(h for _, h, _ in FIGURES)
+    lines = [f"| seed | engine | {head} |", "|---|---|" + "---:|" * len(FIGURES)]
+    means: dict[str, list[dict[str, Any]]] = {}
+    for name, rows in runs.items():
+        for e in summarise_engines(rows):
+            means.setdefault(e["engine"], []).append(e)
+            lines.append(f"| {name} | {e['label']} | " + " | ".join(cell(e.get(k), d) for k, _, d in FIGURES) + " |")
+    engines = list(means)
+    lines += ["", f"Over {len(runs)} seeds (mean ± std of the seeds' means; Δ: the paired difference from "
+              f"{means[engines[0]][0]['label']}, mean ± std over the seeds):", "",
+              f"| engine | {head} |", "|---|" + "---:|" * len(FIGURES)]
+
+    def spread(values: list[float], digits: int, signed: bool = False) -> str:
+        if not values:
+            return "-"
+        m = statistics.fmean(values)
+        sd = f" ± {statistics.stdev(values):.{digits}f}" if len(values) > 1 else ""
+        return f"{m:+.{digits}f}{sd}" if signed else f"{m:.{digits}f}{sd}"
+
+    for engine in engines:
+        label = means[engine][0]["label"]
+        lines.append(f"| {label} | " + " | ".join(
+            spread([e[k] for e in means[engine] if e.get(k) is not None], d) for k, _, d in FIGURES) + " |")
+        if engine != engines[0] and len(means[engine]) == len(means[engines[0]]):
+            lines.append(f"| Δ {label} | " + " | ".join(spread(
+                [e[k] - b[k] for e, b in zip(means[engine], means[engines[0]])
+                 if e.get(k) is not None and b.get(k) is not None], d, signed=True) for k, _, d in FIGURES) + " |")
+    return "\n".join(lines) + "\n"
+
