@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import refused, run_cli, synthetic_poses
+from conftest import refused, run_main, synthetic_poses
 
 from ramvo.calibration import Calibration, calibrate_checkpoint, fit_calibration, nested_calibrations
 from ramvo.checkpoint import load_checkpoint
@@ -96,7 +96,8 @@ def test_a_calibrated_checkpoint_predicts_the_calibrated_motion(tiny_run: Path, 
 
 
 def test_the_calibrate_command_fits_on_the_drives_and_writes_the_checkpoint(tiny_run: Path, tiny_data: Path,
-                                                                             tmp_path: Path):
+                                                                             tmp_path: Path,
+                                                                             capsys: pytest.CaptureFixture[str]):
     """On a drive whose truth turns twice as much as the model reads, the command finds the gain 2."""
     import shutil
 
@@ -111,7 +112,7 @@ def test_the_calibrate_command_fits_on_the_drives_and_writes_the_checkpoint(tiny
     (root / "poses").mkdir()
     write_kitti(root / "poses" / "02.txt", Calibration(np.array([2.0, 2.0, 2.0, 1, 1, 1])).apply_trajectory(pred))
     out = tmp_path / "c.pt"
-    proc = run_cli("calibrate", "--checkpoint", ckpt, "--data", root, "--sequences", "02", "--out", out, timeout=300)
+    proc = run_main(capsys, "calibrate", "--checkpoint", ckpt, "--data", root, "--sequences", "02", "--out", out)
     assert proc.returncode == 0, proc.stderr
     assert "calibration on 02 (11 pairs): roll x2.000, pitch x2.000, yaw x2.000" in proc.stdout, proc.stdout
     assert "02 (fitted on): RPE" in proc.stdout and f"wrote {out}" in proc.stdout
@@ -121,12 +122,12 @@ def test_the_calibrate_command_fits_on_the_drives_and_writes_the_checkpoint(tiny
                                read_sequence(root, "02").poses, atol=1e-4)
 
 
-def test_the_calibrate_command_needs_ground_truth(tiny_run: Path, tmp_path: Path):
+def test_the_calibrate_command_needs_ground_truth(tiny_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     from conftest import make_kitti
 
     root = make_kitti(tmp_path / "k", "03", poses=False)
-    proc = run_cli("calibrate", "--checkpoint", tiny_run / "checkpoints" / "last.pt", "--data", root,
-                   "--sequences", "03", "--out", tmp_path / "c.pt")
+    proc = run_main(capsys, "calibrate", "--checkpoint", tiny_run / "checkpoints" / "last.pt", "--data", root,
+                    "--sequences", "03", "--out", tmp_path / "c.pt")
     assert "no ground truth" in refused(proc, "calibrate") and not (tmp_path / "c.pt").exists()
 
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import KITTI_POSES, needs_poses, refused, run_cli, tiny_overrides
+from conftest import KITTI_POSES, needs_poses, refused, run_main, tiny_overrides
 
 from ramvo.data.splits import SHARED_SUBSET
 from ramvo.experiment.pretraining import PRETRAININGS, pretraining_config
@@ -36,7 +36,7 @@ def test_the_bundled_pretraining_is_the_shell_scripts_config():
 
 
 @needs_poses
-def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path):
+def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     """`--preset pretrain` renders a street along each drive's poses and trains on them exactly as
     `ramvo train --split train=04,06,09:val=10` on the same folder; a second call renders and
     trains nothing."""
@@ -46,22 +46,22 @@ def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path):
         lines = (KITTI_POSES / f"{drive}.txt").read_text().splitlines()[:6]
         (poses / f"{drive}.txt").write_text("\n".join(lines) + "\n")
     sets = [a for o in tiny_overrides() for a in ("--set", o)]
-    proc = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
-                   "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress", timeout=600)
+    proc = run_main(capsys, "experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
+                    "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress")
     assert proc.returncode == 0, proc.stderr[-2000:]
     streets = tmp_path / "pre" / "streets"
     assert sorted(p.name for p in (streets / "poses").iterdir()) == ["04.txt", "06.txt", "09.txt", "10.txt"]
     assert len(list((streets / "sequences" / "09" / "image_0").glob("*.png"))) == 6
-    shell = run_cli("train", "--config", "anchored-256", "--set", "step_loss=1", "--data", streets,
-                    "--split", "train=04,06,09:val=10", "--out", tmp_path / "shell", "--epochs", 1, *sets,
-                    "--no-progress", timeout=600)
+    shell = run_main(capsys, "train", "--config", "anchored-256", "--set", "step_loss=1", "--data", streets,
+                     "--split", "train=04,06,09:val=10", "--out", tmp_path / "shell", "--epochs", 1, *sets,
+                     "--no-progress")
     assert shell.returncode == 0, shell.stderr[-2000:]
     ours = tmp_path / "pre"
     assert len(_history(ours)) == 1 and _history(ours) == _history(tmp_path / "shell")
     frame = streets / "sequences" / "04" / "image_0" / "000000.png"
     stamps = (frame.stat().st_mtime_ns, (ours / "history.jsonl").stat().st_mtime_ns)
-    again = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
-                    "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress", timeout=600)
+    again = run_main(capsys, "experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,
+                     "--out", tmp_path / "pre", "--epochs", 1, *sets, "--no-progress")
     assert again.returncode == 0, again.stderr[-2000:]
     assert (frame.stat().st_mtime_ns, (ours / "history.jsonl").stat().st_mtime_ns) == stamps
 
@@ -71,15 +71,16 @@ def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path):
     ([], ["--recipe"]),
     (["--recipe", "synth-gt", "--folds", "07"], ["--folds"]),
 ])
-def test_the_pretrain_preset_refuses_bad_arguments(tmp_path: Path, args: list[str], words: list[str]):
-    proc = run_cli("experiment", "--preset", "pretrain", "--data", tmp_path, "--out", tmp_path / "o", *args)
+def test_the_pretrain_preset_refuses_bad_arguments(tmp_path: Path, args: list[str], words: list[str],
+                                                   capsys: pytest.CaptureFixture[str]):
+    proc = run_main(capsys, "experiment", "--preset", "pretrain", "--data", tmp_path, "--out", tmp_path / "o", *args)
     message = refused(proc, "experiment")
     assert all(w in message for w in words), message
 
 
-def test_missing_poses_are_named_with_the_folder_to_give(tmp_path: Path):
+def test_missing_poses_are_named_with_the_folder_to_give(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     (tmp_path / "04.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
-    proc = run_cli("experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", tmp_path,
+    proc = run_main(capsys, "experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", tmp_path,
                    "--out", tmp_path / "o")
     message = refused(proc, "experiment")
     assert "06.txt, 09.txt, 10.txt" in message and "kitti-poses" in message, message
@@ -100,9 +101,10 @@ def test_the_bundled_pretraining_weights_are_synth_gt_after_14_epochs():
     assert [r["val_rpe_trans"] for r in state["history"]] == [r["val_rpe_trans"] for r in committed]
 
 
-def test_the_loo_preset_takes_one_seed_without_seeds(tmp_path: Path):
-    proc = run_cli("experiment", "--preset", "loo", "--recipe", "anchored", "--data", tmp_path, "--out",
+def test_the_loo_preset_takes_one_seed_without_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    proc = run_main(capsys, "experiment", "--preset", "loo", "--recipe", "anchored", "--data", tmp_path, "--out",
                    tmp_path / "o", "--seed", 2, "--seeds", 3)
     assert "--seed S takes one seed" in refused(proc, "experiment")
-    proc = run_cli("experiment", "--preset", "table2", "--data", tmp_path, "--out", tmp_path / "o", "--seed", 2)
+    proc = run_main(capsys, "experiment", "--preset", "table2", "--data", tmp_path, "--out", tmp_path / "o",
+                    "--seed", 2)
     assert "--seed" in refused(proc, "experiment")
