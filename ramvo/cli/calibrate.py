@@ -15,7 +15,8 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--checkpoint", required=True, help="a .pt file from `ramvo train`, or a bundled name")
+    p.add_argument("--checkpoint", required=True,
+                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset, synth-gt)")
     p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout, with poses/")
     p.add_argument("--sequences", nargs="+", required=True, metavar="XX",
                    help="the drives to fit on (not drives the checkpoint trained on)")

@@ -58,7 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _model_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
-                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
+                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset; "
+                        "synth-gt, its synthetic pretraining)")
     p.add_argument("--images", required=True, help="folder of frames, or a KITTI sequence folder")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="where the model runs")
 

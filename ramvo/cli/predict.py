@@ -16,7 +16,8 @@ import argparse
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
-                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset)")
+                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset; "
+                        "synth-gt, its synthetic pretraining)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--images", help="folder of frames (png, jpg, webp), sorted by the number in the name, "
                                       "or a KITTI sequence folder (its image_0)")
