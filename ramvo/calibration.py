@@ -23,14 +23,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .checkpoint import INFERENCE_KEYS, load_checkpoint, save_checkpoint
-from .data.camera import camera_from_projection
 from .data.kitti import read_sequence
 from .data.splits import get_split
 from .data.targets import TARGET_NAMES, TargetStats
 from .errors import CheckpointError, DataError
 from .geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
 from .predict import Odometry
-from .sources import image_size
+from .sources import sequence_camera
 
 __all__ = ["AXES", "MIN_GAIN", "Calibration", "fit_calibration", "nested_calibrations", "calibrate_checkpoint", "predict_drives", "trained_on"]
 
@@ -168,7 +167,7 @@ def predict_drives(checkpoint: str | Path, data: str | Path, drives: Sequence[st
             raise DataError(f"drive {drive} has no ground truth in {Path(data) / 'poses'}: a calibration needs "
                             "the true motion of its drives")
         frames = seq.frames[:max_frames]
-        camera = camera_from_projection(seq.P0, image_size(frames[0]), f"drive {drive}: P0")
+        camera = sequence_camera(seq)
         vo = Odometry.from_checkpoint(checkpoint, camera=camera)
         truths[drive] = seq.poses[: len(frames)]
         preds[drive] = vo.predict(frames).poses

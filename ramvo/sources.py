@@ -26,8 +26,8 @@ from typing import Iterator, Union
 import cv2
 import numpy as np
 
-from .data.camera import frame_rate
-from .data.kitti import read_image_folder, read_times
+from .data.camera import Camera, camera_from_projection, frame_rate
+from .data.kitti import KittiSequence, read_image_folder, read_times
 from .data.preprocess import load_gray
 from .errors import DataError, PredictError
 
@@ -37,7 +37,7 @@ Frame = Union[Path, np.ndarray]
 """What a source yields: an image path, or a decoded gray frame ``uint8 [H, W]``."""
 
 __all__ = ["Frame", "FrameSource", "open_frames", "iter_video", "video_frame_count", "video_rate",
-           "image_size", "frames_error"]
+           "image_size", "sequence_camera", "frames_error"]
 
 
 def image_size(path: Path) -> tuple[int, int]:
@@ -51,6 +51,11 @@ def image_size(path: Path) -> tuple[int, int]:
     except Exception:  # noqa: BLE001 - any header problem: decode it, which names the file
         gray = load_gray(path)
         return int(gray.shape[1]), int(gray.shape[0])
+
+
+def sequence_camera(seq: KittiSequence) -> Camera:
+    """The camera of a KITTI-layout sequence: its ``P0`` at the size of its first frame."""
+    return camera_from_projection(seq.P0, image_size(seq.frames[0]), f"sequence {seq.name}: P0")
 
 
 def iter_video(path: str | os.PathLike[str]) -> Iterator[np.ndarray]:

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -94,6 +95,13 @@ def refused(proc: subprocess.CompletedProcess[str], command: str, *names: str, l
 
 
 # ---------------------------------------------------------------- small datasets and configs
+
+
+def run_history(run: Path) -> list[dict]:
+    """A run's ``history.jsonl`` without its times: what two runs of one training share."""
+    drop = ("cpu_seconds", "seconds", "wall_seconds", "time")
+    return [{k: v for k, v in json.loads(line).items() if k not in drop and not k.endswith("_s")}
+            for line in (run / "history.jsonl").read_text().splitlines()]
 
 
 def tiny_overrides(**extra: object) -> list[str]:

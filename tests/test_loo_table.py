@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import KITTI, needs_kitti
+from conftest import KITTI, needs_kitti, run_history
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "loo_table.py"
 
@@ -93,12 +93,6 @@ def loo_root(tmp_path_factory) -> Path:
     return root
 
 
-def _history(run: Path) -> list[dict]:
-    drop = ("cpu_seconds", "seconds", "wall_seconds", "time")
-    return [{k: v for k, v in json.loads(line).items() if k not in drop and not k.endswith("_s")}
-            for line in (run / "history.jsonl").read_text().splitlines()]
-
-
 def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, tmp_path: Path):
     """`ramvo experiment --preset loo` trains fold 07 exactly as scripts/run_loo.sh's `ramvo train`
     call does (same config, same split, same figures to the last digit), then tables it with
@@ -117,7 +111,7 @@ def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, 
     assert shell.returncode == 0, shell.stderr[-2000:]
     ours = tmp_path / "loo" / "anchored-step1" / "loo-07"
     assert (ours / "done").exists() and json.loads((tmp_path / "loo" / "results.json").read_text())["folds"]
-    assert _history(ours) == _history(tmp_path / "shell")
+    assert run_history(ours) == run_history(tmp_path / "shell")
     # a second call finds the fold done and trains nothing
     stamp = (ours / "history.jsonl").stat().st_mtime_ns
     from ramvo.experiment.loo import run_loo

@@ -6,16 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import KITTI_POSES, needs_poses, refused, run_main, tiny_overrides
+from conftest import KITTI_POSES, needs_poses, refused, run_history, run_main, tiny_overrides
 
 from ramvo.data.splits import SHARED_SUBSET
 from ramvo.experiment.pretraining import PRETRAININGS, pretraining_config
-
-
-def _history(run: Path) -> list[dict]:
-    drop = ("cpu_seconds", "seconds", "wall_seconds", "time")
-    return [{k: v for k, v in json.loads(line).items() if k not in drop and not k.endswith("_s")}
-            for line in (run / "history.jsonl").read_text().splitlines()]
 
 
 def test_no_pretraining_renders_a_drive_of_the_shared_subset():
@@ -57,7 +51,7 @@ def test_the_pretrain_preset_trains_as_the_shell_script_did(tmp_path: Path, caps
                      "--no-progress")
     assert shell.returncode == 0, shell.stderr[-2000:]
     ours = tmp_path / "pre"
-    assert len(_history(ours)) == 1 and _history(ours) == _history(tmp_path / "shell")
+    assert len(run_history(ours)) == 1 and run_history(ours) == run_history(tmp_path / "shell")
     frame = streets / "sequences" / "04" / "image_0" / "000000.png"
     stamps = (frame.stat().st_mtime_ns, (ours / "history.jsonl").stat().st_mtime_ns)
     again = run_main(capsys, "experiment", "--preset", "pretrain", "--recipe", "synth-gt", "--data", poses,

@@ -26,12 +26,12 @@ import numpy as np
 import torch
 
 from ..baselines.classical import estimate_motion
-from ..data.camera import KITTI_CAMERA, camera_from_projection
+from ..data.camera import KITTI_CAMERA
 from ..data.kitti import read_sequence
 from ..data.preprocess import load_gray
 from ..epipolar import EpipolarOdometry
 from ..pipeline import open_odometry
-from ..sources import image_size
+from ..sources import image_size, sequence_camera
 from ..trajectory import save_trajectory
 from .data import frame_files
 from .options import BenchOptions
@@ -49,7 +49,7 @@ def _frames(options: BenchOptions, n: int, tmp: Path) -> tuple[list[Path], str, 
         if root is not None and (root / "sequences" / seq / "image_0").is_dir():
             s = read_sequence(root, seq)
             files = list(s.frames[:n])
-            return files, f"KITTI {seq}", camera_from_projection(s.P0, image_size(files[0]), "P0")
+            return files, f"KITTI {seq}", sequence_camera(s)
     paths, source = frame_files(n, None, tmp)
     size = image_size(paths[0])
     cam = KITTI_CAMERA if size == KITTI_CAMERA.size else None

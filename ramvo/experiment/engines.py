@@ -19,14 +19,13 @@ import numpy as np
 
 from ..baselines.classical import ClassicalVO, gt_step_lengths
 from ..baselines.constant import constant_motion, mean_step_length
-from ..data.camera import camera_from_projection
 from ..data.kitti import read_sequence
 from ..epipolar import EpipolarOdometry, EpipolarSettings
 from ..errors import ExperimentError
 from ..geometry import pose_to_vector, relative_poses
 from ..metrics import evaluate
 from ..predict import Odometry
-from ..sources import image_size
+from ..sources import sequence_camera
 
 __all__ = ["ENGINE_ROWS", "YAW_BANDS_DEG", "motion_readout", "engine_rows", "summarise_engines",
            "format_engines", "format_seeds"]
@@ -107,7 +106,7 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
             raise ExperimentError(f"drive {drive} has no ground truth in {data}/poses")
         frames = seq.frames[:max_frames]
         gt = seq.poses[: len(frames)]
-        camera = camera_from_projection(seq.P0, image_size(frames[0]), f"drive {drive}: P0")
+        camera = sequence_camera(seq)
         vo = Odometry.from_checkpoint(ckpt, camera=camera)
         for engine in engines:
             if engine == "learned":
@@ -149,20 +148,21 @@ def summarise_engines(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]
     return out
 
 
+def _cell(v: Any, digits: int) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
 def format_engines(rows: Sequence[Mapping[str, Any]]) -> str:
     """The markdown of :func:`engine_rows`: each drive's rows, then the means over drives."""
-    def cell(v: Any, digits: int) -> str:
-        return "-" if v is None else f"{v:.{digits}f}"
-
     head = "| drive | engine | " + " | ".join(h for _, h, _ in FIGURES) + " |"
     rule = "|---|---|" + "---:|" * len(FIGURES)
     lines = [head, rule]
     for r in rows:
-        lines.append(f"| {r['drive']} | {r['label']} | " + " | ".join(cell(r.get(k), d) for k, _, d in FIGURES) + " |")
+        lines.append(f"| {r['drive']} | {r['label']} | " + " | ".join(_cell(r.get(k), d) for k, _, d in FIGURES) + " |")
     lines += ["", "Means over the held-out drives (t_rel and r_rel over the drives of 100 m or more):", "",
               "| engine | " + " | ".join(h for _, h, _ in FIGURES) + " |", "|---|" + "---:|" * len(FIGURES)]
     for e in summarise_engines(rows):
-        lines.append(f"| {e['label']} | " + " | ".join(cell(e.get(k), d) for k, _, d in FIGURES) + " |")
+        lines.append(f"| {e['label']} | " + " | ".join(_cell(e.get(k), d) for k, _, d in FIGURES) + " |")
     lines += ["", "scale err: median |predicted / true step - 1|; yaw A-B: read / true yaw in the pairs whose "
               "true yaw is A-B deg a frame; slow: read / true step where the car moves under "
               f"{SLOW_FRACTION:g} of the drive's median step."]
@@ -174,16 +174,13 @@ def format_seeds(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
     seed, -> its rows): each seed's means over its drives, then per engine the mean over the
     seeds ± their standard deviation, and the paired difference of each engine from the first
     (the same folds: the seeds' mean difference ± its standard deviation)."""
-    def cell(v: Any, digits: int) -> str:
-        return "-" if v is None else f"{v:.{digits}f}"
-
     head = " | ".join(h for _, h, _ in FIGURES)
     lines = [f"| seed | engine | {head} |", "|---|---|" + "---:|" * len(FIGURES)]
     means: dict[str, list[dict[str, Any]]] = {}
     for name, rows in runs.items():
         for e in summarise_engines(rows):
             means.setdefault(e["engine"], []).append(e)
-            lines.append(f"| {name} | {e['label']} | " + " | ".join(cell(e.get(k), d) for k, _, d in FIGURES) + " |")
+            lines.append(f"| {name} | {e['label']} | " + " | ".join(_cell(e.get(k), d) for k, _, d in FIGURES) + " |")
     engines = list(means)
     lines += ["", f"Over {len(runs)} seeds (mean ± std of the seeds' means; Δ: the paired difference from "
               f"{means[engines[0]][0]['label']}, mean ± std over the seeds):", "",

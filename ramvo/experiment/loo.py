@@ -21,8 +21,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..baselines.classical import gt_step_lengths
-from ..calibration import Calibration, calibrate_checkpoint, nested_calibrations, predict_drives
 from ..baselines.constant import constant_motion, mean_step_length
+from ..calibration import Calibration, calibrate_checkpoint, nested_calibrations, predict_drives
 from ..configs import RamvoConfig, get_config
 from ..data.splits import SHARED_SUBSET
 from ..errors import ExperimentError

@@ -17,7 +17,6 @@ from ..baselines.constant import constant_motion, mean_step_length, zero_motion
 from ..checkpoint import load_checkpoint
 from ..configs import RamvoConfig, get_config, parse_override
 from ..data.cache import build_cache
-from ..data.camera import camera_from_projection
 from ..data.dataset import PairDataset
 from ..data.kitti import list_sequences, read_sequence
 from ..data.splits import SPLITS, get_split
@@ -30,7 +29,7 @@ from ..metrics import sigma_coverage
 from ..plots.compute import plot_compute
 from ..plots.training import read_history
 from ..predict import Odometry
-from ..sources import image_size
+from ..sources import sequence_camera
 from ..tables import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
@@ -278,7 +277,7 @@ def _evaluate_epipolar(run: _Run, opts: ExperimentOptions, names: Sequence[str],
 
     def predict(name: str) -> np.ndarray:
         seq = read_sequence(opts.data, name)
-        camera = camera_from_projection(seq.P0, image_size(seq.frames[0]), f"sequence {name}: P0")
+        camera = sequence_camera(seq)
         vo = Odometry.from_checkpoint(last, camera=camera, device=opts.device)
         return EpipolarOdometry(vo, camera, settings).predict(seq.frames).poses
 
