@@ -9,7 +9,8 @@ joins them, per pair of consecutive frames:
 - rotation ``R`` and unit translation direction ``t`` from the essential matrix of the
   tracks between the two frames (in the frames' own camera, at their own resolution);
 - the step length from RAM-VO's relative pose of the same pair (``||t_ramvo||``, metres),
-  optionally smoothed over time (:attr:`EpipolarSettings.scale`);
+  optionally smoothed over time, or from the road plane at the camera's known height
+  (:mod:`ramvo.ground`), RAM-VO's where the plane is not found (:attr:`EpipolarSettings.scale`);
 - where the geometry fails (too few tracks, too little parallax, too few cheirality
   inliers: a near pure rotation), RAM-VO's own rotation and direction; how often, and
   why, is counted in :attr:`EpipolarPrediction.reasons`.
@@ -31,6 +32,7 @@ import numpy as np
 
 from .baselines.classical import ClassicalSettings, ClassicalVO, MotionEstimate, estimate_motion
 from .data.camera import Camera
+from .ground import GroundEstimate, GroundScale, GroundSettings
 from .errors import PredictError
 from .geometry import integrate, pose_to_vector, vector_to_pose
 from .prefetch import prefetch
@@ -43,7 +45,7 @@ __all__ = ["EpipolarSettings", "EpipolarPrediction", "EpipolarOdometry", "SCALES
            "smooth_steps"]
 
 #: How the step length of each pair is chosen (:attr:`EpipolarSettings.scale`).
-SCALES = ("pair", "smooth")
+SCALES = ("pair", "smooth", "ground")
 
 #: The tracking settings of the epipolar engine: the classical baseline's, with fewer corners
 #: (1,000 instead of 2,000: the rotation is as good on KITTI, tracking twice as fast).
@@ -59,9 +61,12 @@ class EpipolarSettings:
     scale: str = "pair"
     """``"pair"``: each pair's step length is RAM-VO's for that pair; ``"smooth"``: the
     exponentially smoothed RAM-VO speed (a car's speed changes slowly), with
-    :attr:`smooth_alpha` the weight of the newest pair."""
+    :attr:`smooth_alpha` the weight of the newest pair; ``"ground"``: the road plane seen at
+    the camera's height (:attr:`ground`), RAM-VO's step where no plane is found."""
     smooth_alpha: float = 0.3
     """Weight of the newest pair in the ``"smooth"`` scale (1: no smoothing)."""
+    ground: GroundSettings = GroundSettings()
+    """The road plane of the ``"ground"`` scale (camera height, road region, RANSAC)."""
 
     def __post_init__(self) -> None:
         if self.scale not in SCALES:
@@ -90,6 +95,10 @@ class EpipolarPrediction(Prediction):
     """``[N-1]`` cheirality inliers of each pair (0 where the geometry failed)."""
     reasons: dict[str, int] = field(default_factory=dict)
     """Failures of the geometry by reason (``tracks``, ``parallax``, ``essential``, ``inliers``)."""
+    ground: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """``[N-1]`` whether the pair's step length came from the road plane (scale ``"ground"``)."""
+    ground_reasons: dict[str, int] = field(default_factory=dict)
+    """Pairs without a road plane by reason (``geometry``, ``points``, ``plane``; scale ``"ground"``)."""
 
     @property
     def fallbacks(self) -> int:
@@ -142,6 +151,7 @@ class EpipolarOdometry:
         self.settings = settings
         K = np.array([[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
         self.tracker = ClassicalVO(K, settings.tracking)
+        self.ground = GroundScale(self.tracker, settings.ground) if settings.scale == "ground" else None
         self.reset()
 
     def frame_step(self, fps: float | None) -> int:
@@ -155,6 +165,8 @@ class EpipolarOdometry:
         self._pose = np.eye(4)
         self._speed: float | None = None
         self._count = 0
+        if self.ground is not None:
+            self.ground.reset()
 
     def _check_size(self, gray: np.ndarray) -> None:
         if (gray.shape[1], gray.shape[0]) != self.camera.size:
@@ -163,13 +175,17 @@ class EpipolarOdometry:
                 f"{self.camera.height} frames; give the calibration of frames of this size"
             )
 
-    def _geometry(self, prev: np.ndarray, cur: np.ndarray) -> MotionEstimate:
-        """The essential-matrix estimate of a pair of decoded frames."""
+    def _geometry(self, prev: np.ndarray, cur: np.ndarray) -> tuple[MotionEstimate, GroundEstimate | None]:
+        """The essential-matrix estimate of a pair of decoded frames, and its road plane
+        (scale ``"ground"`` only)."""
         p0, p1 = self.tracker.track(prev, cur)
-        return estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
+        motion = estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
+        return motion, (None if self.ground is None else self.ground.estimate(prev, cur, motion))
 
-    def _step_length(self, learned: np.ndarray) -> float:
+    def _step_length(self, learned: np.ndarray, plane: GroundEstimate | None) -> float:
         length = float(np.linalg.norm(learned[:3, 3]))
+        if self.ground is not None and plane is not None and plane.ok:
+            return float(self.ground.step(plane))  # type: ignore[arg-type]
         if self.settings.scale == "smooth":
             a = self.settings.smooth_alpha
             self._speed = length if self._speed is None else a * length + (1.0 - a) * self._speed
@@ -196,12 +212,15 @@ class EpipolarOdometry:
 
         prev: list[np.ndarray | None] = [None]
         estimates: list[MotionEstimate] = []
+        planes: list[GroundEstimate | None] = []
 
         def track(item: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
             """The model input of a frame, its pair's estimate kept in order (this thread only)."""
             gray, inp = item
             if prev[0] is not None:
-                estimates.append(self._geometry(prev[0], gray))
+                motion, plane = self._geometry(prev[0], gray)
+                estimates.append(motion)
+                planes.append(plane)
             prev[0] = gray
             return inp
 
@@ -223,6 +242,14 @@ class EpipolarOdometry:
         learned = vector_to_pose(learned_vec)
         lengths = np.linalg.norm(learned[:, :3, 3], axis=1)
         steps = smooth_steps(lengths, self.settings.smooth_alpha) if self.settings.scale == "smooth" else lengths
+        on_ground = np.array([p is not None and p.ok for p in planes], dtype=bool)
+        ground_reasons: dict[str, int] = {}
+        if self.ground is not None:
+            steps = np.array([self.ground.step(p) if p is not None and p.ok else s  # type: ignore[arg-type]
+                              for p, s in zip(planes, steps)], dtype=np.float64)
+            for p in planes:
+                if p is not None and not p.ok:
+                    ground_reasons[p.reason] = ground_reasons.get(p.reason, 0) + 1
         rels, used = [], []
         for rel_l, est, step in zip(learned, estimates, steps):
             rel, ok = join_motion(rel_l, est, float(step))
@@ -240,6 +267,7 @@ class EpipolarOdometry:
             steps=np.asarray(steps, dtype=np.float64),
             tracks=np.array([e.tracks for e in estimates], dtype=np.int64),
             inliers=np.array([e.inliers for e in estimates], dtype=np.int64), reasons=reasons,
+            ground=on_ground, ground_reasons=ground_reasons,
         )
 
     def step(self, frame: np.ndarray | str | os.PathLike[str]) -> np.ndarray:
@@ -251,9 +279,9 @@ class EpipolarOdometry:
         inp = vo._prepare_gray(gray, vo._where(frame, self._count))  # noqa: SLF001
         self._count += 1
         if self._prev_gray is not None and self._prev_input is not None:
-            est = self._geometry(self._prev_gray, gray)
+            est, plane = self._geometry(self._prev_gray, gray)
             learned = vector_to_pose(vo._run([np.stack([self._prev_input, inp])])[0][0])  # noqa: SLF001
-            rel, _ = join_motion(learned, est, self._step_length(learned))
+            rel, _ = join_motion(learned, est, self._step_length(learned, plane))
             self._pose = self._pose @ rel
         self._prev_gray, self._prev_input = gray, inp
         return self._pose.copy()

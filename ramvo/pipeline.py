@@ -35,6 +35,7 @@ from .epipolar import SCALES, EpipolarOdometry, EpipolarPrediction, EpipolarSett
 from .errors import DataError, PredictError
 from .export import OnnxOdometry
 from .fileio import check_distinct, check_output_path
+from .ground import CAMERA_HEIGHT, GroundSettings
 from .outputs import tum_stamps, write_glimpses, write_pairs, write_sigma
 from .predict import Odometry, Prediction, resolve_checkpoint
 from .sources import FrameSource, frames_error, open_frames
@@ -77,10 +78,14 @@ class PredictOptions:
     geometry: str = "learned"
     scale: str = "pair"
     """The epipolar engine's step lengths (:data:`ramvo.epipolar.SCALES`)."""
+    camera_height: float | None = None
+    """Metres from the camera down to the road, for ``scale="ground"`` (default
+    :data:`ramvo.ground.CAMERA_HEIGHT`, KITTI's 1.65)."""
     glimpses_out: str | None = None
     sigma_out: str | None = None
     pairs_out: str | None = None
-    """The epipolar engine's per-pair record (CSV: geometry used, tracks, inliers, step length)."""
+    """The epipolar engine's per-pair record (CSV: geometry used, tracks, inliers, step length, and
+    with ``scale="ground"`` whether the step came from the road plane)."""
     batch_size: int = 8
     rollouts: int | None = None
     seed: int | None = None
@@ -121,6 +126,12 @@ def _check_options(o: PredictOptions) -> None:
         raise PredictError(f"unknown geometry {o.geometry!r}; choose one of {', '.join(GEOMETRIES)}")
     if o.scale not in SCALES:
         raise PredictError(f"unknown scale {o.scale!r}; choose one of {', '.join(SCALES)}")
+    if o.scale != "pair" and o.geometry != "epipolar":
+        raise PredictError(f"--scale {o.scale} sets the epipolar engine's step lengths; add --geometry epipolar")
+    if o.camera_height is not None and o.scale != "ground":
+        raise PredictError("--camera-height is the road plane's; add --scale ground (and --geometry epipolar)")
+    if o.camera_height is not None and not 0 < o.camera_height < float("inf"):
+        raise PredictError(f"--camera-height must be a positive number of metres (got {o.camera_height})")
     if o.pairs_out is not None and o.geometry != "epipolar":
         raise PredictError("--pairs-out records the epipolar engine's pairs; add --geometry epipolar")
     if o.threads is not None and o.threads < 1:
@@ -207,7 +218,9 @@ def run_predict(o: PredictOptions) -> PredictSummary:
             camera = vo.model_camera
             notes.append(f"no calibration given: the frames have the size of {vo.model_camera_text()}, "
                          "which the epipolar engine uses")
-        engine = EpipolarOdometry(vo, camera, EpipolarSettings(scale=o.scale))
+        height = CAMERA_HEIGHT if o.camera_height is None else o.camera_height
+        engine = EpipolarOdometry(vo, camera, EpipolarSettings(
+            scale=o.scale, ground=GroundSettings(camera_height=height)))
     try:
         pred = engine.predict(source, batch_size=o.batch_size, progress=o.progress, total=source.total, fps=fps)
     except (DataError, PredictError) as exc:
@@ -228,12 +241,21 @@ def run_predict(o: PredictOptions) -> PredictSummary:
         write_sigma(sig, pred.sigma)
     if isinstance(pred, EpipolarPrediction):
         if pairs is not None:
-            write_pairs(pairs, {"geometric": pred.geometric.astype(int).tolist(), "tracks": pred.tracks.tolist(),
-                                "inliers": pred.inliers.tolist(), "step_m": pred.steps.tolist()})
+            columns = {"geometric": pred.geometric.astype(int).tolist(), "tracks": pred.tracks.tolist(),
+                       "inliers": pred.inliers.tolist(), "step_m": pred.steps.tolist()}
+            if o.scale == "ground":
+                columns["ground"] = pred.ground.astype(int).tolist()
+            write_pairs(pairs, columns)
         reasons = ", ".join(f"{n} {r}" for r, n in sorted(pred.reasons.items()))
         notes.append(f"epipolar geometry on {int(pred.geometric.sum())} of {len(pred.geometric)} pairs"
                      + (f"; RAM-VO's rotation and direction on the other {pred.fallbacks} ({reasons})"
                         if pred.fallbacks else ""))
+        if o.scale == "ground":
+            missed = len(pred.ground) - int(pred.ground.sum())
+            why = ", ".join(f"{n} {r}" for r, n in sorted(pred.ground_reasons.items()))
+            notes.append(f"step lengths from the road plane {height:g} m below the camera "
+                         f"(--camera-height) on {int(pred.ground.sum())} of {len(pred.ground)} pairs"
+                         + (f"; RAM-VO's on the other {missed} ({why})" if missed else ""))
     k = int(pred.indices[1] - pred.indices[0])
     kept = f" (1 frame in {k} kept: pose i is frame {k}i)" if k > 1 else ""
     return PredictSummary(pred, out, notes, f"{len(pred.poses)} poses written to {out}{kept}")

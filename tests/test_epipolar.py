@@ -75,6 +75,26 @@ def test_streaming_equals_the_whole_sequence(tiny_run, drive):
     assert np.allclose(np.stack(streamed), whole.poses, atol=1e-6)
 
 
+def test_ground_scale_takes_the_road_plane_and_falls_back_to_the_model(tiny_run, drive):
+    """Scale "ground": a step from the road plane where one is found (the rendered road lies
+    1.65 m below the camera), RAM-VO's step on the other pairs; streaming gives the same poses."""
+    vo = Odometry.from_checkpoint(tiny_run / "checkpoints" / "last.pt")
+    engine = EpipolarOdometry(vo, _camera(drive), EpipolarSettings(scale="ground"))
+    whole = engine.predict(drive.frames)
+    learned = np.linalg.norm(vector_to_pose(whole.learned)[:, :3, 3], axis=1)
+    truth = np.linalg.norm(relative_poses(drive.poses)[:, :3, 3], axis=1)
+    assert whole.ground.sum() >= len(drive.frames) - 3
+    assert np.allclose(whole.steps[~whole.ground], learned[~whole.ground])
+    assert sum(whole.ground_reasons.values()) == int((~whole.ground).sum())
+    ratio = whole.steps[whole.ground] / truth[whole.ground]
+    assert np.all(np.abs(ratio - 1) < 0.25) and abs(np.median(ratio) - 1) < 0.15
+    off = np.median(np.abs(ratio - 1))
+    assert off < np.median(np.abs(learned[whole.ground] / truth[whole.ground] - 1))  # nearer than the model's
+    engine.reset()
+    streamed = [engine.step(f) for f in drive.frames]
+    assert np.allclose(np.stack(streamed), whole.poses, atol=1e-6)
+
+
 def test_frames_of_another_size_than_the_calibration_are_refused(tiny_run, drive):
     vo = Odometry.from_checkpoint(tiny_run / "checkpoints" / "last.pt")
     engine = EpipolarOdometry(vo, Camera(640, 240, 300.0, 300.0, 320.0, 120.0))
@@ -110,3 +130,16 @@ def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path)
     proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "u.txt",
                    "--pairs-out", tmp_path / "p2.csv", "--no-progress")
     assert "--geometry epipolar" in refused(proc, "predict")
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "g.txt",
+                   "--geometry", "epipolar", "--scale", "ground", "--camera-height", "1.65",
+                   "--pairs-out", tmp_path / "g.csv", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert "from the road plane 1.65 m below the camera" in proc.stderr
+    rows = (tmp_path / "g.csv").read_text().splitlines()
+    assert rows[0] == "pair,geometric,tracks,inliers,step_m,ground" and len(rows) == 12
+    for flags, needs in ((["--camera-height", "1.4"], "--scale ground"), (["--scale", "ground"], "--geometry epipolar"),
+                         (["--geometry", "epipolar", "--scale", "ground", "--camera-height", "-1"], "positive")):
+        proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt", *flags,
+                       "--no-progress")
+        assert needs in refused(proc, "predict")
+    assert not (tmp_path / "x.txt").exists()

@@ -276,15 +276,18 @@ class ClassicalVO:
         resized = cv2.resize(gray, size, interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
         return resized, _scaled_intrinsics(self.K, size[0] / w, size[1] / h)
 
-    def track(self, img0: np.ndarray, img1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def track(self, img0: np.ndarray, img1: np.ndarray, mask: np.ndarray | None = None,
+              settings: ClassicalSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Corners of ``img0`` and where they went in ``img1``: two ``[M, 2]`` float32 arrays.
 
         Only tracks that both trackers found and whose forward-backward error
-        is within ``fb_threshold`` are kept.
+        is within ``fb_threshold`` are kept. ``mask`` (``uint8 [H, W]``, nonzero where
+        corners may lie) limits the detection to a region; ``settings`` replaces the
+        tracker's own detection and forward-backward settings for this call.
         """
-        st = self.settings
+        st = settings if settings is not None else self.settings
         corners = cv2.goodFeaturesToTrack(img0, st.max_corners, st.quality, st.min_distance,
-                                          blockSize=st.block_size)
+                                          mask=mask, blockSize=st.block_size)
         if corners is None:
             empty = np.zeros((0, 2), dtype=np.float32)
             return empty, empty

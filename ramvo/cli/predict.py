@@ -41,9 +41,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "epipolar (the essential matrix of KLT tracks in the frames' camera, with RAM-VO's "
                         "step lengths in metres; needs the frames' intrinsics: --calib, calib.txt beside "
                         "the frames, or frames of the model's own camera size)")
-    p.add_argument("--scale", choices=["pair", "smooth"], default="pair",
-                   help="with --geometry epipolar: each pair's step length is RAM-VO's (pair) or RAM-VO's "
-                        "speed smoothed over time (smooth)")
+    p.add_argument("--scale", choices=["pair", "smooth", "ground"], default="pair",
+                   help="with --geometry epipolar: each pair's step length is RAM-VO's (pair), RAM-VO's "
+                        "speed smoothed over time (smooth), or the road plane seen at the camera's height "
+                        "(ground; RAM-VO's where no road plane is found)")
+    p.add_argument("--camera-height", type=float, default=None, metavar="M",
+                   help="with --scale ground: metres from the camera down to the road (default 1.65, "
+                        "KITTI's camera and the synthetic world's)")
     p.add_argument("--pairs-out", default=None, metavar="FILE",
                    help="with --geometry epipolar: also write a CSV of each pair (geometry used, tracks, "
                         "inliers, step length)")
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     summary = run_predict(PredictOptions(
         checkpoint=args.checkpoint, out=args.out, images=args.images, video=args.video, calib=args.calib,
         fps=args.fps, format=args.format, geometry=args.geometry, scale=args.scale,
+        camera_height=args.camera_height,
         glimpses_out=args.glimpses_out, sigma_out=args.sigma_out, pairs_out=args.pairs_out,
         batch_size=args.batch_size, rollouts=args.rollouts, seed=args.seed, engine=args.engine,
         device=args.device, progress=not args.no_progress, threads=args.threads,

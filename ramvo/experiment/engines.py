@@ -40,6 +40,7 @@ ENGINE_ROWS = {
     "calibrated": "RAM-VO alone, calibrated on the other folds",
     "epipolar": "epipolar + RAM-VO scale (pair)",
     "epipolar-smooth": "epipolar + RAM-VO scale (smooth)",
+    "epipolar-ground": "epipolar + ground-plane scale",
     "classical-gt": "classical VO, ground-truth scale",
     "constant": "constant motion",
 }
@@ -114,7 +115,7 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
             elif engine == "calibrated":
                 poses = Odometry.from_checkpoint(calibrated[drive], camera=camera).predict(frames).poses  # type: ignore[index]
             elif engine.startswith("epipolar"):
-                scale = "smooth" if engine.endswith("smooth") else "pair"
+                scale = {"epipolar-smooth": "smooth", "epipolar-ground": "ground"}.get(engine, "pair")
                 pred = EpipolarOdometry(vo, camera, EpipolarSettings(scale=scale)).predict(frames)
                 poses = pred.poses
             elif engine == "classical-gt":
