@@ -16,8 +16,9 @@ joins them, per pair of consecutive frames:
   why, is counted in :attr:`EpipolarPrediction.reasons`.
 
 Frame pipeline (:meth:`EpipolarOdometry.predict`): a thread decodes and preprocesses the
-frames for the model, a second thread tracks them, and the caller's thread runs the model,
-so the three overlap on a multi-core CPU (OpenCV and PyTorch release the GIL).
+frames for the model, a second thread tracks them (with the ``"ground"`` scale a thread
+before it tracks the road region), and the caller's thread runs the model, so they overlap
+on a multi-core CPU (OpenCV and PyTorch release the GIL).
 """
 
 from __future__ import annotations
@@ -175,12 +176,13 @@ class EpipolarOdometry:
                 f"{self.camera.height} frames; give the calibration of frames of this size"
             )
 
-    def _geometry(self, prev: np.ndarray, cur: np.ndarray) -> tuple[MotionEstimate, GroundEstimate | None]:
+    def _geometry(self, prev: np.ndarray, cur: np.ndarray, road: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> tuple[MotionEstimate, GroundEstimate | None]:
         """The essential-matrix estimate of a pair of decoded frames, and its road plane
-        (scale ``"ground"`` only)."""
+        (scale ``"ground"`` only; ``road``: its road tracks when already found)."""
         p0, p1 = self.tracker.track(prev, cur)
         motion = estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
-        return motion, (None if self.ground is None else self.ground.estimate(prev, cur, motion))
+        return motion, (None if self.ground is None else self.ground.estimate(prev, cur, motion, road))
 
     def _step_length(self, learned: np.ndarray, plane: GroundEstimate | None) -> float:
         length = float(np.linalg.norm(learned[:3, 3]))
@@ -211,14 +213,25 @@ class EpipolarOdometry:
             return gray, vo._prepare_gray(gray, vo._where(frame, i))  # noqa: SLF001
 
         prev: list[np.ndarray | None] = [None]
+        road_prev: list[np.ndarray | None] = [None]
         estimates: list[MotionEstimate] = []
         planes: list[GroundEstimate | None] = []
+        Road = tuple[np.ndarray, np.ndarray] | None
 
-        def track(item: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-            """The model input of a frame, its pair's estimate kept in order (this thread only)."""
+        def road(item: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, Road]:
+            """The frame with its pair's road tracks (scale "ground"; this thread only)."""
             gray, inp = item
+            tracks = None
+            if self.ground is not None and road_prev[0] is not None:
+                tracks = self.ground.track(road_prev[0], gray)
+            road_prev[0] = gray
+            return gray, inp, tracks
+
+        def track(item: tuple[np.ndarray, np.ndarray, Road]) -> np.ndarray:
+            """The model input of a frame, its pair's estimate kept in order (this thread only)."""
+            gray, inp, tracks = item
             if prev[0] is not None:
-                motion, plane = self._geometry(prev[0], gray)
+                motion, plane = self._geometry(prev[0], gray, tracks)
                 estimates.append(motion)
                 planes.append(plane)
             prev[0] = gray
@@ -228,8 +241,12 @@ class EpipolarOdometry:
         first = next(it, None)
         if first is None:
             raise PredictError("need at least 2 frames to estimate motion, got 0")
-        head = [track(decode(first))]
-        stream = itertools.chain(head, prefetch(prefetch(it, decode, depth), track, depth))
+        head = [track(road(decode(first)))]
+        decoded = prefetch(it, decode, depth)
+        if self.ground is not None:  # the road tracks in a thread of their own
+            stream = itertools.chain(head, prefetch(prefetch(decoded, road, depth), track, depth))
+        else:
+            stream = itertools.chain(head, prefetch(decoded, lambda item: track((*item, None)), depth))
         vectors: list[np.ndarray] = []
         count = [0]
         with progress_bar(total=total, disable=not progress, unit="frame", desc="predict") as bar:

@@ -175,13 +175,19 @@ class GroundScale:
             self._masks[size] = road_region(self.tracker.K, size, self.settings)
         return self._masks[size]
 
-    def estimate(self, img0: np.ndarray, img1: np.ndarray, motion: MotionEstimate) -> GroundEstimate:
-        """The road plane of a pair of decoded frames whose motion is ``motion``."""
+    def track(self, img0: np.ndarray, img1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The road region's corners in ``img0`` and where they went in ``img1`` (``[M, 2]`` each)."""
+        mask = self._mask((img0.shape[1], img0.shape[0]))
+        return self.tracker.track(img0, img1, mask=mask, settings=self.settings.tracking)
+
+    def estimate(self, img0: np.ndarray, img1: np.ndarray, motion: MotionEstimate,
+                 tracks: tuple[np.ndarray, np.ndarray] | None = None) -> GroundEstimate:
+        """The road plane of a pair of decoded frames whose motion is ``motion``; ``tracks``: the
+        pair's road tracks when already found (:meth:`track`, e.g. in another thread)."""
         if not motion.ok:
             return GroundEstimate(None, 0, 0, "geometry")
         assert motion.R is not None and motion.t is not None
-        mask = self._mask((img0.shape[1], img0.shape[0]))
-        p0, p1 = self.tracker.track(img0, img1, mask=mask, settings=self.settings.tracking)
+        p0, p1 = tracks if tracks is not None else self.track(img0, img1)
         points = _triangulate(p0, p1, self.tracker.K, motion.R, motion.t) if len(p0) else np.zeros((0, 3))
         if len(points) < self.settings.min_points:
             return GroundEstimate(None, len(points), 0, "points")

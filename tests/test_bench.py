@@ -272,3 +272,15 @@ def test_table_shows_rows_errors_ratios_and_data():
     assert "ppo-256 (onnx) / " not in text  # RAM-VO is what the baselines are compared with
     header, rule = text.splitlines()[:2]
     assert header.split()[:3] == ["config", "engine", "params"] and set(rule) == {"-", " "}
+
+
+def test_pipeline_rows_time_each_geometry_with_its_stages(tmp_path: Path):
+    from ramvo.bench.pipeline import bench_pipeline
+
+    rows = bench_pipeline(BenchOptions(threads=1, kitti_root=str(tmp_path)), frames=12)
+    assert [r["geometry"] for r in rows] == ["learned", "epipolar", "epipolar-ground"]
+    assert [set(r["cpu_ms"]) for r in rows] == [
+        {"decode", "preprocess", "forward", "write"}, {"decode", "preprocess", "forward", "write", "track"},
+        {"decode", "preprocess", "forward", "write", "track", "ground"}]
+    assert all(r["frames_s"] > 0 and r["frames"] == 12 and r["source"].startswith("generated") for r in rows)
+    assert rows[2]["cpu_bound_frames_s"] < rows[1]["cpu_bound_frames_s"] < rows[0]["cpu_bound_frames_s"]

@@ -1,7 +1,8 @@
 """``ramvo bench --pipeline``: ``ramvo predict`` end to end against the model alone.
 
 For the bundled weights (or any checkpoint), each engine (torch, onnx) and each geometry
-(learned, epipolar), on the same frames:
+(learned; epipolar with RAM-VO's step; epipolar-ground, the road plane's step), on the same
+frames:
 
 - ``frames_s``: frames per second of :func:`ramvo.pipeline.run_predict`'s engine over the
   whole sequence (decoding, preprocessing and, for the epipolar engine, tracking in
@@ -11,7 +12,8 @@ For the bundled weights (or any checkpoint), each engine (torch, onnx) and each 
 - ``fraction``: ``frames_s / model_pairs_s``, how busy the pipeline keeps the model;
 - ``cpu_ms``: the CPU milliseconds a frame of each stage costs, measured one stage at a
   time on one thread (``decode``, ``preprocess``: resampling, resize, CLAHE and z-score,
-  ``track``: KLT and the essential matrix, ``forward``, ``write``). Their sum over the cores
+  ``track``: KLT and the essential matrix, ``ground``: the road region's KLT tracks and its
+  plane, ``forward``, ``write``). Their sum over the cores
   is the bound: with C cores no pipeline exceeds ``C * 1000 / sum`` frames a second.
 """
 
@@ -29,7 +31,7 @@ from ..baselines.classical import estimate_motion
 from ..data.camera import KITTI_CAMERA
 from ..data.kitti import read_sequence
 from ..data.preprocess import load_gray
-from ..epipolar import EpipolarOdometry
+from ..epipolar import EpipolarOdometry, EpipolarSettings
 from ..pipeline import open_odometry
 from ..sources import image_size, sequence_camera
 from ..trajectory import save_trajectory
@@ -74,7 +76,7 @@ def _pairs_s(vo: Any, pairs: list[np.ndarray], reps: int = 3) -> float:
 
 
 def bench_pipeline(options: BenchOptions, checkpoint: str = "kitti-subset", frames: int = PIPELINE_FRAMES,
-                   geometries: Sequence[str] = ("learned", "epipolar")) -> list[dict[str, Any]]:
+                   geometries: Sequence[str] = ("learned", "epipolar", "epipolar-ground")) -> list[dict[str, Any]]:
     """The rows of ``ramvo bench --pipeline`` (see the module docstring)."""
     threads = options.thread_count()
     model_threads = max(1, threads - 1)
@@ -104,22 +106,29 @@ def bench_pipeline(options: BenchOptions, checkpoint: str = "kitti-subset", fram
             pipeline_pairs_s = _pairs_s(vo, pairs)
             stages["forward"] = 1000 * (time.process_time() - cpu0) / (4 * len(pairs))
             if camera is not None:
-                engine_e = EpipolarOdometry(vo, camera)
+                engine_e = EpipolarOdometry(vo, camera, EpipolarSettings(scale="ground"))
+                tracker, ground = engine_e.tracker, engine_e.ground
+                assert ground is not None
+                motions: list[Any] = []
                 stages["track"] = _thread_ms(
-                    lambda ab: estimate_motion(*engine_e.tracker.track(*ab), engine_e.tracker.K,
-                                               engine_e.settings.tracking), list(zip(grays[:-1], grays[1:])))
+                    lambda ab: motions.append(estimate_motion(*tracker.track(*ab), tracker.K, engine_e.settings.tracking)),
+                    list(zip(grays[:-1], grays[1:])))
+                stages["ground"] = _thread_ms(lambda abm: ground.estimate(*abm),
+                                              list(zip(grays[:-1], grays[1:], motions)))
             poses = np.tile(np.eye(4), (len(files), 1, 1))
             stages["write"] = _thread_ms(lambda _: save_trajectory(Path(tmp) / "t.txt", poses), [0]) / len(files)
             for geometry in geometries:
-                if geometry == "epipolar" and camera is None:
+                if geometry != "learned" and camera is None:
                     continue
-                runner: Any = EpipolarOdometry(vo, camera) if geometry == "epipolar" else vo
+                scale = "ground" if geometry == "epipolar-ground" else "pair"
+                runner: Any = EpipolarOdometry(vo, camera, EpipolarSettings(scale=scale)) if geometry != "learned" else vo
                 runner.predict(files[:10])  # warm-up
                 start = time.perf_counter()
                 pred = runner.predict(files, batch_size=batch)
                 save_trajectory(Path(tmp) / "t.txt", pred.poses)
                 frames_s = len(files) / (time.perf_counter() - start)
-                used = ["decode", "preprocess", "forward", "write"] + (["track"] if geometry == "epipolar" else [])
+                used = ["decode", "preprocess", "forward", "write"] + {
+                    "epipolar": ["track"], "epipolar-ground": ["track", "ground"]}.get(geometry, [])
                 cpu = {k: round(v, 3) for k, v in stages.items() if k in used}
                 total = sum(cpu.values())
                 rows.append({

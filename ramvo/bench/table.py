@@ -90,7 +90,7 @@ def _pipeline_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     lines = ["ramvo predict end to end (frames/s) against the model alone (pairs/s, every thread):"]
     for r in rows:
         cpu = ", ".join(f"{k} {v:.1f}" for k, v in r["cpu_ms"].items())
-        lines.append(f"  {r['engine']:<5} {r['geometry']:<8} {r['frames_s']:6.1f} f/s  model alone "
+        lines.append(f"  {r['engine']:<5} {r['geometry']:<15} {r['frames_s']:6.1f} f/s  model alone "
                      f"{r['model_pairs_s']:6.1f} pairs/s  ({100 * r['fraction']:.0f} %)  CPU ms a frame: {cpu}; "
                      f"bound {format_number(r.get('cpu_bound_frames_s'), '.0f')} f/s on {r['threads']} cores "
                      f"({r['frames']} frames, {r['source']})")
