@@ -150,8 +150,8 @@ def test_baselines_preset_notes_gt_scale(experiments):
     out, res = experiments["baselines"]
     assert "ground truth" in res.markdown and "classical VO (GT scale)" in res.markdown
     kinds = {s["config"]: s["kind"] for s in res.summary}
-    assert kinds == {"ppo-256": "ramvo", "ppo-256+epipolar": "ramvo", "deepvo-small": "deepvo",
-                     "classical": "baseline", "constant": "baseline", "zero": "baseline"}
+    assert kinds == {"ppo-256": "ramvo", "ppo-256+epipolar": "ramvo", "ppo-256+ground": "ramvo",
+                     "deepvo-small": "deepvo", "classical": "baseline", "constant": "baseline", "zero": "baseline"}
     # the epipolar row: the same run's step lengths, the essential matrix's rotation, every pixel read
     assert "| RAM-VO (PPO 256) + epipolar geometry |" in res.markdown
     epi = next(s for s in res.summary if s["config"] == "ppo-256+epipolar")
@@ -160,6 +160,12 @@ def test_baselines_preset_notes_gt_scale(experiments):
     assert epi["test_rpe_rot"] != learned["test_rpe_rot"]
     run = Path(res.runs[0]["run"])
     assert (run / "epipolar" / "pred" / "02.txt").exists() and (run / "epipolar" / "evaluation.json").exists()
+    # the ground row: the same rotations, the road plane's steps (the rendered road is 1.65 m down)
+    assert "| RAM-VO (PPO 256) + epipolar geometry + ground-plane scale |" in res.markdown
+    ground = next(s for s in res.summary if s["config"] == "ppo-256+ground")
+    assert ground["data_fraction"] == 1.0 and ground["test_rpe_rot"] == pytest.approx(epi["test_rpe_rot"], abs=1e-3)
+    assert ground["test_rpe_trans"] < epi["test_rpe_trans"]
+    assert (run / "epipolar-ground" / "pred" / "02.txt").exists()
     zero = next(s for s in res.summary if s["config"] == "zero")
     const = next(s for s in res.summary if s["config"] == "constant")
     assert zero["params"] == 0 and zero["n_seeds"] == 1 and zero["test_ate_std"] is None

@@ -44,26 +44,41 @@ class ExperimentPreset:
     overrides: tuple[str, ...] = ()
     """``key=value`` config overrides of this table, applied to every config before ``--set``."""
     geometry: tuple[str, ...] = ()
-    """Configs whose runs are also predicted by the epipolar engine (rows ``CONFIG+epipolar``:
-    the essential matrix's rotation and direction, the run's step lengths)."""
+    """Configs whose runs are also predicted by the epipolar engine: rows ``CONFIG+epipolar``
+    (the essential matrix's rotation and direction, the run's step lengths) and
+    ``CONFIG+ground`` (the same, with the road plane's step lengths, the run's where none)."""
     compute_plot: bool = False
     """Also draw validation error against training CPU time (``compute.png``), with the baselines'
     figures on the same validation sequences as reference lines."""
 
     def label(self, key: str) -> str:
-        base, sep, _ = key.partition(EPIPOLAR)
-        if sep:
-            return f"{self.label(base)} + epipolar geometry"
+        base, suffix = split_geometry(key)
+        if suffix:
+            return f"{self.label(base)} + {GEOMETRY_ROWS[suffix]}"
         return self.labels.get(key, LABELS.get(key, key))
 
     @property
     def entries(self) -> tuple[str, ...]:
         """Configurations, their epipolar rows, then baselines: the rows of the table, in order."""
-        return (*self.configs, *(c + EPIPOLAR for c in self.geometry if c in self.configs), *self.baselines)
+        return (*self.configs, *(c + s for s in GEOMETRY_ROWS for c in self.geometry if c in self.configs),
+                *self.baselines)
 
 
 EPIPOLAR = "+epipolar"
-"""The suffix of a config's row predicted by the epipolar engine."""
+"""The suffix of a config's row predicted by the epipolar engine with the run's step lengths."""
+GROUND = "+ground"
+"""The suffix of a config's row predicted by the epipolar engine with the road plane's step lengths."""
+#: The epipolar rows of a config: suffix -> what its label adds.
+GEOMETRY_ROWS = {EPIPOLAR: "epipolar geometry", GROUND: "epipolar geometry + ground-plane scale"}
+
+
+def split_geometry(key: str) -> tuple[str, str]:
+    """(config, suffix) of a row's key: ``ppo-256+ground`` -> (``ppo-256``, ``+ground``); the suffix
+    is empty for a config's own row."""
+    for suffix in GEOMETRY_ROWS:
+        if key.endswith(suffix):
+            return key[: -len(suffix)], suffix
+    return key, ""
 
 BUDGET_CPU_S = 3600
 """Training CPU seconds (all threads) each model gets in the ``budget`` table; ``--set
@@ -119,5 +134,5 @@ def get_experiment(name: str) -> ExperimentPreset:
     return EXPERIMENTS[name]
 
 
-__all__ = ["BASELINES", "LABELS", "EPIPOLAR", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "config_override",
+__all__ = ["BASELINES", "LABELS", "EPIPOLAR", "GROUND", "GEOMETRY_ROWS", "split_geometry", "BUDGET_CPU_S", "ExperimentPreset", "EXPERIMENTS", "config_override",
            "get_experiment"]

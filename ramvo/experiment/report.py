@@ -15,7 +15,7 @@ from ..metrics import GAUSSIAN_COVERAGE
 from ..model.cost import data_fraction, param_counts
 from ..tables import format_params, format_percent, markdown_table, plural
 from .evaluation import ALL_KEYS, METRICS, UNCERTAINTY_KEYS
-from .presets import EPIPOLAR, ExperimentPreset, config_override
+from .presets import ExperimentPreset, config_override, split_geometry
 
 SETS = ("train", "test")
 """The sequence sets of a split that the tables report."""
@@ -31,7 +31,7 @@ def _cost(key: str, cfg: RamvoConfig | None) -> tuple[int | None, float | None]:
     if cfg is None:
         return (None, 1.0) if key == "classical" else (0, 0.0)
     # the epipolar engine's tracker reads every pixel of the frames
-    return int(param_counts(cfg)["params"]), 1.0 if key.endswith(EPIPOLAR) else float(data_fraction(cfg))
+    return int(param_counts(cfg)["params"]), 1.0 if split_geometry(key)[1] else float(data_fraction(cfg))
 
 
 CSV_FIELDS = ("preset", "config", "label", "kind", "seed", "set", "sequences", "n_sequences", *ALL_KEYS,
@@ -49,7 +49,7 @@ def result_rows(preset: ExperimentPreset, per_sequence: list[dict[str, Any]],
     for (key, seed, s), items in groups.items():
         cfg = configs.get(key)
         params, fraction = _cost(key, cfg)
-        run = run_of.get((key.partition(EPIPOLAR)[0], seed), {})  # an epipolar row: its config's run
+        run = run_of.get((split_geometry(key)[0], seed), {})  # an epipolar row: its config's run
         row: dict[str, Any] = {
             "preset": preset.name,
             "config": key,

@@ -34,7 +34,7 @@ from ..tables import finite, plural
 from ..train.trainer import TrainOptions, budget_spent, checkpoint_cpu_seconds, cpu_seconds, train
 from ..train.validate import predict_dataset, predict_dataset_sigma
 from .evaluation import UNCERTAINTY_KEYS, Evaluator, stamp
-from .presets import EPIPOLAR, ExperimentPreset, config_override, get_experiment
+from .presets import GEOMETRY_ROWS, GROUND, ExperimentPreset, config_override, get_experiment
 from .report import SETS, format_markdown, result_rows, summarise, write_csv
 
 log = logging.getLogger(__name__)
@@ -266,14 +266,15 @@ def _evaluate_run(run: _Run, opts: ExperimentOptions, names: Sequence[str],
 
 
 def _evaluate_epipolar(run: _Run, opts: ExperimentOptions, names: Sequence[str],
-                       gt: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+                       gt: Mapping[str, np.ndarray], ground: bool = False) -> dict[str, dict[str, Any]]:
     """Metrics of every sequence of ``names`` predicted by the epipolar engine with the run's final
-    checkpoint (its step lengths), each sequence with its own camera (``calib.txt``)."""
+    checkpoint (its step lengths, or with ``ground`` the road plane's), each sequence with its own
+    camera (``calib.txt``)."""
     last = run.folder / "checkpoints" / "last.pt"
-    settings = EpipolarSettings()
+    settings = EpipolarSettings(scale="ground" if ground else "pair")
     key = {"config_hash": run.config.config_hash(), "checkpoint": stamp(last), "engine": "epipolar",
            "settings": asdict(settings)}
-    ev = Evaluator(run.folder / "epipolar", key, gt)
+    ev = Evaluator(run.folder / ("epipolar-ground" if ground else "epipolar"), key, gt)
 
     def predict(name: str) -> np.ndarray:
         seq = read_sequence(opts.data, name)
@@ -385,11 +386,11 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
                         "init_from": None if run.init is None else str(run.init),
                         "init_cpu_seconds": run.init_cpu_seconds})
         per_sequence += _per_sequence(run.key, run.seed, sets, results)
-        if run.key in preset.geometry:
-            log.info("%s seed %d: the epipolar engine", run.key, run.seed)
-            configs.setdefault(run.key + EPIPOLAR, run.config)
-            per_sequence += _per_sequence(run.key + EPIPOLAR, run.seed, sets,
-                                          _evaluate_epipolar(run, opts, names, gt))
+        for suffix in GEOMETRY_ROWS if run.key in preset.geometry else ():
+            log.info("%s seed %d: the epipolar engine (%s)", run.key, run.seed, GEOMETRY_ROWS[suffix])
+            configs.setdefault(run.key + suffix, run.config)
+            per_sequence += _per_sequence(run.key + suffix, run.seed, sets,
+                                          _evaluate_epipolar(run, opts, names, gt, ground=suffix == GROUND))
     # the compute plot's reference lines: the baselines on the validation sequences as well
     val = [n for n in split.val if n in gt] if preset.compute_plot else []
     references: dict[str, dict[str, float | None]] = {}
