@@ -24,11 +24,13 @@ pytestmark = [pytest.mark.slow,
 #: (ATE m, RPE m, RPE deg) of `ramvo predict --checkpoint kitti-subset --images .../07/image_0`
 LEARNED = (2.0180, 0.15745, 0.30163)
 EPIPOLAR = (2.1047, 0.15701, 0.06538)
+GROUND = (1.5099, 0.07194, 0.06538)  # ... --geometry epipolar --scale ground
 
 
-def _figures(tmp_path, geometry: str) -> tuple[float, float, float]:
+def _figures(tmp_path, geometry: str, scale: str = "pair") -> tuple[float, float, float]:
     summary = run_predict(PredictOptions(checkpoint="kitti-subset", images=str(SEQ / "image_0"),
-                                         out=str(tmp_path / f"{geometry}.txt"), geometry=geometry, progress=False))
+                                         out=str(tmp_path / f"{geometry}.txt"), geometry=geometry, scale=scale,
+                                         progress=False))
     assert any("beside the frames" in note for note in summary.notes)  # 07's own calib.txt
     res = evaluate(read_kitti(KITTI / "poses" / "07.txt"), read_kitti(tmp_path / f"{geometry}.txt"))
     return res.ate.rmse, res.rpe.trans_rmse, res.rpe.rot_rmse
@@ -44,3 +46,9 @@ def test_the_epipolar_prediction_of_07_is_pinned(tmp_path):
     ate, rpe_t, rpe_r = _figures(tmp_path, "epipolar")
     assert ate == pytest.approx(EPIPOLAR[0], abs=2e-2)
     assert rpe_t == pytest.approx(EPIPOLAR[1], abs=2e-3) and rpe_r == pytest.approx(EPIPOLAR[2], abs=5e-3)
+
+
+def test_the_ground_plane_prediction_of_07_is_pinned(tmp_path):
+    ate, rpe_t, rpe_r = _figures(tmp_path, "epipolar", "ground")
+    assert ate == pytest.approx(GROUND[0], abs=2e-2)
+    assert rpe_t == pytest.approx(GROUND[1], abs=2e-3) and rpe_r == pytest.approx(GROUND[2], abs=5e-3)

@@ -95,3 +95,20 @@ def test_real_road_reads_the_true_step_length():
     ratio = np.array([s for s in steps if s is not None]) / truth[found]
     assert found.sum() >= 36
     assert abs(np.median(ratio) - 1) < 0.05 and np.median(np.abs(ratio - 1)) < 0.08
+
+
+def test_road_corners_are_those_of_the_whole_frame_under_the_mask():
+    """The tracker searches only the rows the mask covers: the corners are the same."""
+    import cv2
+
+    from ramvo.baselines.classical import _detect
+    from ramvo.ground import ROAD_TRACKING
+
+    rng = np.random.default_rng(4)
+    img = cv2.GaussianBlur((rng.random((376, 1241)) * 255).astype(np.uint8), (5, 5), 1.5)
+    mask = road_region(K, (1241, 376))
+    st = ROAD_TRACKING
+    whole = cv2.goodFeaturesToTrack(img, st.max_corners, st.quality, st.min_distance, mask=mask,
+                                    blockSize=st.block_size)
+    assert np.array_equal(_detect(img, st, mask), whole) and len(whole) == st.max_corners
+    assert _detect(img, st, np.zeros_like(mask)) is None

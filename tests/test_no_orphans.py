@@ -56,9 +56,10 @@ def _kill_when_busy(proc: subprocess.Popen, marker: str, sig: int, seconds: floa
 
 @pytest.fixture(scope="module")
 def big_folder(tmp_path_factory) -> Path:
-    """600 frames of blurred noise at KITTI's size: a few seconds of work for prepare and predict."""
+    """1,200 frames of blurred noise at KITTI's size: several seconds of work for prepare and predict, on
+    a fast idle machine too."""
     root = tmp_path_factory.mktemp("orphans")
-    return make_kitti(root, n=600, size=(1241, 376), ext=".jpg")
+    return make_kitti(root, n=1200, size=(1241, 376), ext=".jpg")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])

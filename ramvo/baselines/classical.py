@@ -248,6 +248,26 @@ def _gray(frame: Frame) -> np.ndarray:
     return to_gray(frame)
 
 
+def _detect(img: np.ndarray, st: ClassicalSettings, mask: np.ndarray | None) -> np.ndarray | None:
+    """Shi-Tomasi corners ``[M, 1, 2]`` of ``img`` (None: none), inside ``mask`` if given.
+
+    With a mask, only the band of rows it covers (with a margin wider than the corner
+    measure's neighbourhood) is searched: the same corners, without the cost of the rest.
+    """
+    if mask is None:
+        return cv2.goodFeaturesToTrack(img, st.max_corners, st.quality, st.min_distance, blockSize=st.block_size)
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    margin = st.block_size + 2
+    top, bottom = max(0, int(rows[0]) - margin), min(img.shape[0], int(rows[-1]) + 1 + margin)
+    corners = cv2.goodFeaturesToTrack(img[top:bottom], st.max_corners, st.quality, st.min_distance,
+                                      mask=mask[top:bottom], blockSize=st.block_size)
+    if corners is not None:
+        corners[..., 1] += top
+    return corners
+
+
 class ClassicalVO:
     """Monocular VO on KLT tracks and the essential matrix (see the module docstring).
 
@@ -286,8 +306,7 @@ class ClassicalVO:
         tracker's own detection and forward-backward settings for this call.
         """
         st = settings if settings is not None else self.settings
-        corners = cv2.goodFeaturesToTrack(img0, st.max_corners, st.quality, st.min_distance,
-                                          mask=mask, blockSize=st.block_size)
+        corners = _detect(img0, st, mask)
         if corners is None:
             empty = np.zeros((0, 2), dtype=np.float32)
             return empty, empty

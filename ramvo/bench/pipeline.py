@@ -11,7 +11,7 @@ frames:
   batches of the same size, with the same threads;
 - ``fraction``: ``frames_s / model_pairs_s``, how busy the pipeline keeps the model;
 - ``cpu_ms``: the CPU milliseconds a frame of each stage costs, measured one stage at a
-  time on one thread (``decode``, ``preprocess``: resampling, resize, CLAHE and z-score,
+  time from one thread (the process's CPU time: OpenCV's worker threads included) (``decode``, ``preprocess``: resampling, resize, CLAHE and z-score,
   ``track``: KLT and the essential matrix, ``ground``: the road region's KLT tracks and its
   plane, ``forward``, ``write``). Their sum over the cores
   is the bound: with C cores no pipeline exceeds ``C * 1000 / sum`` frames a second.
@@ -59,11 +59,12 @@ def _frames(options: BenchOptions, n: int, tmp: Path) -> tuple[list[Path], str, 
 
 
 def _thread_ms(fn: Any, items: Sequence[Any]) -> float:
-    """CPU milliseconds of this thread per item of ``fn(item)``."""
-    start = time.thread_time()
+    """CPU milliseconds of the process per item of ``fn(item)``, run on this thread while nothing else
+    runs: OpenCV's own worker threads count too (tracking spreads over them)."""
+    start = time.process_time()
     for item in items:
         fn(item)
-    return 1000 * (time.thread_time() - start) / max(1, len(items))
+    return 1000 * (time.process_time() - start) / max(1, len(items))
 
 
 def _pairs_s(vo: Any, pairs: list[np.ndarray], reps: int = 3) -> float:

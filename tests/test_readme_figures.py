@@ -1,0 +1,55 @@
+"""The README's result figures are those of the committed results files, to the printed digit."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from ramvo.experiment.engines import summarise_engines
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+#: The README's rows of "Metric VO on the drives left out": label start -> engine.
+ENGINE_LABELS = {
+    "RAM-VO alone": "learned",
+    "`--geometry epipolar` (RAM-VO's step a pair)": "epipolar",
+    "`--geometry epipolar --scale smooth`": "epipolar-smooth",
+    "`--geometry epipolar --scale ground`": "epipolar-ground",
+    "classical VO with the ground truth's step lengths": "classical-gt",
+    "constant motion": "constant",
+}
+COLUMNS = (("t_rel", 1), ("r_rel", 2), ("ate", 2), ("rpe_trans", 3), ("rpe_rot", 3), ("scale_err", 3))
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip().replace("**", "") for c in line.strip().strip("|").split("|")]
+
+
+def test_the_engines_table_is_docs_runs_engines_results():
+    res = json.loads((ROOT / "docs" / "runs" / "engines" / "results.json").read_text())
+    means = {m["engine"]: m for m in summarise_engines(res["rows"])}
+    start = README.index("| mean over 00, 02, 05, 07 |")
+    table = README[start:README.index("\n\n", start)].splitlines()[2:]
+    seen = set()
+    for line in table:
+        cells = _cells(line)
+        engine = next(e for label, e in ENGINE_LABELS.items() if cells[0].startswith(label))
+        seen.add(engine)
+        for (key, digits), printed in zip(COLUMNS, cells[1:]):
+            assert float(printed) == round(means[engine][key], digits), (engine, key, printed)
+    assert seen == set(ENGINE_LABELS.values())
+
+
+def test_the_07_figures_are_docs_runs_bundled_07_results():
+    res = json.loads((ROOT / "docs" / "runs" / "bundled-07" / "results.json").read_text())
+    by_pred = {Path(p["pred"]).stem: p for p in res["pairs"]}
+    text = " ".join(README.split())
+    for name, phrase in (("07-learned", "with the default prediction"), ("07-epipolar", "with `--geometry epipolar`"),
+                         ("07-ground", "with `--scale ground`")):
+        m = re.search(r"([\d.]+) m, (?:RPE )?([\d.]+) m / ([\d.]+) deg " + re.escape(phrase), text)
+        assert m, phrase
+        r = by_pred[name]
+        assert [float(v) for v in m.groups()] == [round(r["ate"], 3), round(r["rpe_trans"], 4),
+                                                  round(r["rpe_rot"], 4)], name
