@@ -7,15 +7,14 @@ engine's tracks (ramvo.epipolar.TRACKING), then the road plane (ramvo.ground.Gro
 with the given number of road corners, its step length against the ground truth's. No
 learned model is involved. Writes DIR/ground-probe.json and DIR/ground-probe.md: pairs with
 a plane, the median of predicted / true step, its median and 90th-percentile absolute
-error (pairs that move over 5 cm), and the CPU milliseconds of the road plane a pair; the
-JSON also holds each pair's predicted / true step (``ratio_per_pair``, null: no plane).
+error (pairs that move over 5 cm); the JSON also holds each pair's predicted / true step
+(``ratio_per_pair``, null: no plane). Its cost: ``ramvo bench --pipeline`` (stage ``ground``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -40,16 +39,14 @@ def probe(data: Path, drive: str, corners: list[int]) -> list[dict]:
     rows = []
     for n in corners:
         ground = GroundScale(tracker, GroundSettings(tracking=replace(ROAD_TRACKING, max_corners=n)))
-        start = time.thread_time()
         steps = [ground.step(ground.estimate(a, b, m)) for a, b, m in zip(images, images[1:], motions)]
-        ms = 1000 * (time.thread_time() - start) / len(motions)
         found = np.array([s is not None for s in steps])
         moving = found & (truth > 0.05)
         ratio = np.array([s if s is not None else np.nan for s in steps])[moving] / truth[moving]
         err = np.abs(ratio - 1)
         rows.append({"drive": drive, "corners": n, "pairs": len(steps), "found": int(found.sum()),
                      "median_ratio": float(np.median(ratio)), "median_err": float(np.median(err)),
-                     "p90_err": float(np.percentile(err, 90)), "cpu_ms": ms,
+                     "p90_err": float(np.percentile(err, 90)),
                      "ratio_per_pair": [None if s is None else round(s / t, 4) if t > 0 else None
                                         for s, t in zip(steps, truth)]})
         print(json.dumps({k: v for k, v in rows[-1].items() if k != "ratio_per_pair"}), flush=True)
@@ -66,12 +63,18 @@ def main() -> None:
     rows = [r for d in args.drives for r in probe(args.data, d, args.corners)]
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "ground-probe.json", {"data": str(args.data), "rows": rows})
-    lines = ["| drive | road corners | pairs with a plane | median pred/true step | median error | 90th pct error | CPU ms a pair |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+    text = table(rows)
+    (args.out / "ground-probe.md").write_text(text)
+    print(text)
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table of the probe's rows."""
+    lines = ["| drive | road corners | pairs with a plane | median pred/true step | median error | 90th pct error |",
+             "|---|---:|---:|---:|---:|---:|"]
     lines += [f"| {r['drive']} | {r['corners']} | {r['found']} of {r['pairs']} | {r['median_ratio']:.3f} | "
-              f"{r['median_err']:.3f} | {r['p90_err']:.3f} | {r['cpu_ms']:.1f} |" for r in rows]
-    (args.out / "ground-probe.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+              f"{r['median_err']:.3f} | {r['p90_err']:.3f} |" for r in rows]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

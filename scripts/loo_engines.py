@@ -1,15 +1,17 @@
 """The prediction engines on the drives a leave-one-out harness left out.
 
     python scripts/loo_engines.py RECIPE_DIR --data $RAMVO_KITTI --out DIR [--checkpoint last.pt] [--calibrate]
+        [--deepvo DEEPVO_DIR]
 
 RECIPE_DIR holds the folds of one recipe and seed (loo-00, loo-02, loo-05, loo-07 from
-scripts/run_loo.sh). Each held-out drive XX is predicted with the fold's checkpoint
-(default last.pt: no epoch chosen by the held-out drive) by RAM-VO alone, the epipolar
-engine (step lengths per pair, and smoothed), classical VO with ground-truth scale and
-constant motion (ramvo.experiment.engines); with --calibrate also RAM-VO alone calibrated
-on the other folds (ramvo.experiment.loo.calibrate_folds: each fold's output calibration
-fitted on the other three folds' held-out drives; written as loo-XX/checkpoints/calibrated.pt).
-Writes DIR/results.json and DIR/engines.md.
+`ramvo experiment --preset loo`). Each held-out drive XX is predicted with the fold's
+checkpoint (default last.pt: no epoch chosen by the held-out drive) by RAM-VO alone, the
+epipolar engine (RAM-VO's step lengths per pair, smoothed, and the road plane's), classical
+VO with ground-truth scale and constant motion (ramvo.experiment.engines); with --calibrate
+also RAM-VO alone calibrated on the other folds (ramvo.experiment.loo.calibrate_folds: each
+fold's output calibration fitted on the other three folds' held-out drives; written as
+loo-XX/checkpoints/calibrated.pt); with --deepvo also DeepVO-small, each drive by the fold
+of DEEPVO_DIR that did not train on it. Writes DIR/results.json and DIR/engines.md.
 """
 
 from __future__ import annotations
@@ -31,13 +33,16 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="the KITTI-layout root the folds trained on")
     ap.add_argument("--out", type=Path, required=True, help="folder for results.json and engines.md")
     ap.add_argument("--checkpoint", default="last.pt", help="checkpoint of each fold (default last.pt)")
-    ap.add_argument("--engines", nargs="+", default=[e for e in ENGINE_ROWS if e != "calibrated"],
+    ap.add_argument("--engines", nargs="+", default=[e for e in ENGINE_ROWS if e not in ("calibrated", "deepvo-small")],
                     choices=list(ENGINE_ROWS), help="engines to run (default all; calibrated with --calibrate)")
     ap.add_argument("--calibrate", action="store_true",
                     help="calibrate each fold on the other folds' held-out drives and add its row")
     ap.add_argument("--axes", default="rotation", choices=["rotation", "yaw", "all"],
                     help="with --calibrate: the components that get a gain (default rotation)")
     ap.add_argument("--folds", nargs="+", default=list(LOO_DRIVES), help="held-out drives (default all four)")
+    ap.add_argument("--deepvo", type=Path, default=None, metavar="DIR",
+                    help="the folds loo-XX of the deepvo-small recipe (ramvo experiment --preset loo --recipe "
+                         "deepvo-small): adds its row, each drive predicted by the DeepVO-small that did not train on it")
     args = ap.parse_args()
     folds = {d: args.recipe / f"loo-{d}" / "checkpoints" / args.checkpoint for d in args.folds}
     train = {d: [o for o in LOO_DRIVES if o != d] for d in args.folds}
@@ -48,7 +53,11 @@ def main() -> None:
         engines = list(dict.fromkeys([args.engines[0], "calibrated", *args.engines[1:]]))
     else:
         engines = args.engines
-    rows = engine_rows(folds, args.data, train, engines, calibrated=calibrated)
+    baselines = {}
+    if args.deepvo is not None:
+        baselines["deepvo-small"] = {d: args.deepvo / f"loo-{d}" / "checkpoints" / args.checkpoint for d in args.folds}
+        engines = list(dict.fromkeys([*engines[:1], "deepvo-small", *engines[1:]]))
+    rows = engine_rows(folds, args.data, train, engines, calibrated=calibrated, baselines=baselines)
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "results.json", {"recipe": str(args.recipe), "checkpoint": args.checkpoint,
                                           "data": str(args.data), "rows": rows,

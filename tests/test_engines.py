@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ramvo.errors import ExperimentError
 from ramvo.experiment.engines import engine_rows, format_engines, motion_readout
 from ramvo.geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
 
@@ -49,6 +50,21 @@ def test_engine_rows_on_a_rendered_drive(tiny_run, tiny_data):
     # the epipolar engine's steps are the learned model's: the same scale error
     assert by["epipolar"]["scale_err"] == pytest.approx(by["learned"]["scale_err"], rel=1e-6)
     assert "| 02 | RAM-VO alone |" in format_engines(rows)
+
+
+def test_the_ground_row_and_a_learned_baselines_row(tiny_run, tiny_data):
+    """The road plane's row reads the steps of the rendered drive better than the barely trained
+    model; a learned baseline's row predicts with its own fold checkpoint (here the same one,
+    so the same figures) and is refused without one."""
+    ckpt = tiny_run / "checkpoints" / "last.pt"
+    rows = engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("learned", "deepvo-small", "epipolar-ground"),
+                       baselines={"deepvo-small": {"02": ckpt}})
+    by = {r["engine"]: r for r in rows}
+    assert by["epipolar-ground"]["scale_err"] < by["learned"]["scale_err"]
+    assert by["deepvo-small"]["ate"] == pytest.approx(by["learned"]["ate"], rel=1e-9)
+    assert "| 02 | DeepVO-small alone |" in format_engines(rows)
+    with pytest.raises(ExperimentError, match="deepvo-small"):
+        engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("deepvo-small",))
 
 
 def test_format_seeds_gives_each_seed_the_mean_over_seeds_and_the_paired_difference():

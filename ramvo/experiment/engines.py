@@ -41,6 +41,7 @@ ENGINE_ROWS = {
     "epipolar": "epipolar + RAM-VO scale (pair)",
     "epipolar-smooth": "epipolar + RAM-VO scale (smooth)",
     "epipolar-ground": "epipolar + ground-plane scale",
+    "deepvo-small": "DeepVO-small alone",
     "classical-gt": "classical VO, ground-truth scale",
     "constant": "constant motion",
 }
@@ -89,17 +90,23 @@ def _figures(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
 def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives: Mapping[str, Sequence[str]],
                 engines: Sequence[str] = tuple(e for e in ENGINE_ROWS if e != "calibrated"),
                 max_frames: int | None = None,
-                calibrated: Mapping[str, str | Path] | None = None) -> list[dict[str, Any]]:
+                calibrated: Mapping[str, str | Path] | None = None,
+                baselines: Mapping[str, Mapping[str, str | Path]] | None = None) -> list[dict[str, Any]]:
     """One row a (held-out drive, engine): ``folds`` maps drive XX to the checkpoint trained
     without it, ``train_drives`` XX to the drives that checkpoint trained on (the constant
     motion's mean step), ``calibrated`` XX to that checkpoint calibrated on the other folds
-    (engine ``calibrated``: :func:`ramvo.experiment.loo.calibrate_folds`); every drive is read
-    from the KITTI-layout ``data``."""
+    (engine ``calibrated``: :func:`ramvo.experiment.loo.calibrate_folds`), ``baselines`` a
+    learned baseline's engine (``deepvo-small``) to its checkpoint trained without XX, for each
+    XX; every drive is read from the KITTI-layout ``data``."""
     unknown = [e for e in engines if e not in ENGINE_ROWS]
     if unknown:
         raise ExperimentError(f"unknown engine {unknown[0]!r}; choose from {', '.join(ENGINE_ROWS)}")
     if "calibrated" in engines and (calibrated is None or set(calibrated) != set(folds)):
         raise ExperimentError("engine 'calibrated' needs each fold's calibrated checkpoint")
+    baselines = baselines or {}
+    for name in (e for e in engines if e == "deepvo-small"):
+        if name not in baselines or set(baselines[name]) != set(folds):
+            raise ExperimentError(f"engine {name!r} needs its checkpoint of each fold (trained without the drive)")
     rows: list[dict[str, Any]] = []
     for drive, ckpt in folds.items():
         seq = read_sequence(data, drive)
@@ -114,6 +121,8 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
                 poses = vo.predict(frames).poses
             elif engine == "calibrated":
                 poses = Odometry.from_checkpoint(calibrated[drive], camera=camera).predict(frames).poses  # type: ignore[index]
+            elif engine in baselines:
+                poses = Odometry.from_checkpoint(baselines[engine][drive], camera=camera).predict(frames).poses
             elif engine.startswith("epipolar"):
                 scale = {"epipolar-smooth": "smooth", "epipolar-ground": "ground"}.get(engine, "pair")
                 pred = EpipolarOdometry(vo, camera, EpipolarSettings(scale=scale)).predict(frames)
@@ -123,7 +132,8 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
             else:
                 train = [read_sequence(data, d).poses for d in train_drives[drive]]
                 poses = constant_motion(len(frames), mean_step_length([p for p in train if p is not None]))
-            used = calibrated[drive] if engine == "calibrated" else ckpt  # type: ignore[index]
+            used = (calibrated[drive] if engine == "calibrated"  # type: ignore[index]
+                    else baselines[engine][drive] if engine in baselines else ckpt)
             rows.append({"drive": drive, "engine": engine, "label": ENGINE_ROWS[engine], "frames": len(frames),
                          "checkpoint": str(used), **_figures(gt, poses)})
     return rows
