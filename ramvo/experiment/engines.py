@@ -88,7 +88,7 @@ def _figures(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
 
 
 def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives: Mapping[str, Sequence[str]],
-                engines: Sequence[str] = tuple(e for e in ENGINE_ROWS if e != "calibrated"),
+                engines: Sequence[str] = tuple(e for e in ENGINE_ROWS if e not in ("calibrated", "deepvo-small")),
                 max_frames: int | None = None,
                 calibrated: Mapping[str, str | Path] | None = None,
                 baselines: Mapping[str, Mapping[str, str | Path]] | None = None) -> list[dict[str, Any]]:
@@ -140,7 +140,7 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
 
 
 FIGURES = (("t_rel", "t_rel %", 1), ("r_rel", "r_rel deg/100m", 2), ("ate", "ATE m", 2),
-           ("rpe_trans", "RPE m", 3), ("rpe_rot", "RPE deg", 3), ("scale_err", "scale err", 3),
+           ("rpe_trans", "RPE m", 3), ("rpe_rot", "RPE deg", 3), ("scale_err", "scale err", 3), ("scale_iqr", "scale IQR", 3),
            ("yaw_0-0.1", "yaw <0.1", 2), ("yaw_0.1-0.25", "yaw 0.1-0.25", 2), ("yaw_0.25-0.5", "yaw 0.25-0.5", 2),
            ("yaw_0.5-1", "yaw 0.5-1", 2), ("yaw_>1", "yaw >1", 2), ("slow_ratio", "slow", 2))
 
@@ -174,7 +174,8 @@ def format_engines(rows: Sequence[Mapping[str, Any]]) -> str:
               "| engine | " + " | ".join(h for _, h, _ in FIGURES) + " |", "|---|" + "---:|" * len(FIGURES)]
     for e in summarise_engines(rows):
         lines.append(f"| {e['label']} | " + " | ".join(_cell(e.get(k), d) for k, _, d in FIGURES) + " |")
-    lines += ["", "scale err: median |predicted / true step - 1|; yaw A-B: read / true yaw in the pairs whose "
+    lines += ["", "scale err: median |predicted / true step - 1|; scale IQR: the interquartile range of "
+              "predicted / true step; yaw A-B: read / true yaw in the pairs whose "
               "true yaw is A-B deg a frame; slow: read / true step where the car moves under "
               f"{SLOW_FRACTION:g} of the drive's median step."]
     return "\n".join(lines) + "\n"
