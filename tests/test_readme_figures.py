@@ -53,3 +53,22 @@ def test_the_07_figures_are_docs_runs_bundled_07_results():
         r = by_pred[name]
         assert [float(v) for v in m.groups()] == [round(r["ate"], 3), round(r["rpe_trans"], 4),
                                                   round(r["rpe_rot"], 4)], name
+
+
+def test_the_cost_table_is_docs_runs_engines_bench_pipeline():
+    rows = json.loads((ROOT / "docs" / "runs" / "engines" / "bench-pipeline.json").read_text())
+    bench = {(r["engine"], r["geometry"]): r for r in rows if r.get("config") == "predict"}
+    start = README.index("| engine, geometry | frames/s |")
+    table = README[start:README.index("\n\n", start)].splitlines()[2:]
+    seen = set()
+    for line in table:
+        cells = _cells(line)
+        engine, geometry = (c.strip() for c in cells[0].split(",", 1))
+        geometry = "epipolar-ground" if "--scale ground" in geometry else geometry
+        r = bench[(engine, geometry)]
+        seen.add((engine, geometry))
+        assert float(cells[1]) == round(r["frames_s"], 1) and float(cells[2]) == round(r["model_pairs_s"], 1)
+        assert float(cells[4]) == round(r["cpu_bound_frames_s"])
+        stages = [round(r["cpu_ms"][k], 1) for k in ("decode", "preprocess", "forward")]
+        assert [float(v) for v in cells[3].split(",")[:3]] == stages, (engine, geometry)
+    assert seen == set(bench)
