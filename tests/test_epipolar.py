@@ -137,9 +137,14 @@ def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path)
     assert "from the road plane 1.65 m below the camera" in proc.stderr
     rows = (tmp_path / "g.csv").read_text().splitlines()
     assert rows[0] == "pair,geometric,tracks,inliers,step_m,ground" and len(rows) == 12
-    for flags, needs in ((["--camera-height", "1.4"], "--scale ground"), (["--scale", "ground"], "--geometry epipolar"),
-                         (["--geometry", "epipolar", "--scale", "ground", "--camera-height", "-1"], "positive")):
-        proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt", *flags,
-                       "--no-progress")
-        assert needs in refused(proc, "predict")
+    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt",
+                   "--camera-height", "1.4", "--no-progress")
+    assert "--scale ground" in refused(proc, "predict")
+    from ramvo.pipeline import PredictOptions, run_predict
+
+    for flags, needs in (({"scale": "ground"}, "--geometry epipolar"),
+                         ({"geometry": "epipolar", "scale": "ground", "camera_height": -1.0}, "positive")):
+        with pytest.raises(PredictError, match=needs):
+            run_predict(PredictOptions(checkpoint=str(ckpt), images=str(plain), out=str(tmp_path / "x.txt"),
+                                       progress=False, **flags))
     assert not (tmp_path / "x.txt").exists()
