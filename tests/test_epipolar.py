@@ -130,18 +130,17 @@ def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path)
     proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "u.txt",
                    "--pairs-out", tmp_path / "p2.csv", "--no-progress")
     assert "--geometry epipolar" in refused(proc, "predict")
-    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "g.txt",
-                   "--geometry", "epipolar", "--scale", "ground", "--camera-height", "1.65",
-                   "--pairs-out", tmp_path / "g.csv", "--no-progress")
-    assert proc.returncode == 0, proc.stderr
-    assert "from the road plane 1.65 m below the camera" in proc.stderr
-    rows = (tmp_path / "g.csv").read_text().splitlines()
-    assert rows[0] == "pair,geometric,tracks,inliers,step_m,ground" and len(rows) == 12
     proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt",
                    "--camera-height", "1.4", "--no-progress")
     assert "--scale ground" in refused(proc, "predict")
     from ramvo.pipeline import PredictOptions, run_predict
 
+    summary = run_predict(PredictOptions(checkpoint=str(ckpt), images=str(plain), out=str(tmp_path / "g.txt"),
+                                         geometry="epipolar", scale="ground", camera_height=1.65,
+                                         pairs_out=str(tmp_path / "g.csv"), progress=False))
+    assert any("from the road plane 1.65 m below the camera" in n for n in summary.notes)
+    rows = (tmp_path / "g.csv").read_text().splitlines()
+    assert rows[0] == "pair,geometric,tracks,inliers,step_m,ground" and len(rows) == 12
     for flags, needs in (({"scale": "ground"}, "--geometry epipolar"),
                          ({"geometry": "epipolar", "scale": "ground", "camera_height": -1.0}, "positive")):
         with pytest.raises(PredictError, match=needs):
