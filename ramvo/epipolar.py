@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 import logging
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Iterable
 
@@ -33,9 +34,9 @@ import numpy as np
 
 from .baselines.classical import ClassicalSettings, ClassicalVO, MotionEstimate, estimate_motion
 from .data.camera import Camera
-from .ground import GroundEstimate, GroundScale, GroundSettings
 from .errors import PredictError
 from .geometry import integrate, pose_to_vector, vector_to_pose
+from .ground import GroundEstimate, GroundScale, GroundSettings
 from .prefetch import prefetch
 from .predict import Odometry, Prediction, pair_batches
 from .progress import progress_bar
@@ -184,15 +185,18 @@ class EpipolarOdometry:
         motion = estimate_motion(p0, p1, self.tracker.K, self.settings.tracking)
         return motion, (None if self.ground is None else self.ground.estimate(prev, cur, motion, road))
 
+    def _plane_step(self, plane: GroundEstimate | None, fallback: float) -> float:
+        """The road plane's step length where one was found (scale ``"ground"``), else ``fallback``."""
+        step = None if self.ground is None or plane is None else self.ground.step(plane)
+        return fallback if step is None else step
+
     def _step_length(self, learned: np.ndarray, plane: GroundEstimate | None) -> float:
         length = float(np.linalg.norm(learned[:3, 3]))
-        if self.ground is not None and plane is not None and plane.ok:
-            return float(self.ground.step(plane))  # type: ignore[arg-type]
         if self.settings.scale == "smooth":
             a = self.settings.smooth_alpha
             self._speed = length if self._speed is None else a * length + (1.0 - a) * self._speed
             return self._speed
-        return length
+        return self._plane_step(plane, length)
 
     # ------------------------------------------------------------------ public
     def predict(self, frames: Iterable[np.ndarray | str | os.PathLike[str]], batch_size: int = 8,
@@ -259,32 +263,22 @@ class EpipolarOdometry:
         learned = vector_to_pose(learned_vec)
         lengths = np.linalg.norm(learned[:, :3, 3], axis=1)
         steps = smooth_steps(lengths, self.settings.smooth_alpha) if self.settings.scale == "smooth" else lengths
-        on_ground = np.array([p is not None and p.ok for p in planes], dtype=bool)
-        ground_reasons: dict[str, int] = {}
-        if self.ground is not None:
-            steps = np.array([self.ground.step(p) if p is not None and p.ok else s  # type: ignore[arg-type]
-                              for p, s in zip(planes, steps)], dtype=np.float64)
-            for p in planes:
-                if p is not None and not p.ok:
-                    ground_reasons[p.reason] = ground_reasons.get(p.reason, 0) + 1
+        steps = np.array([self._plane_step(p, float(s)) for p, s in zip(planes, steps)], dtype=np.float64)
         rels, used = [], []
         for rel_l, est, step in zip(learned, estimates, steps):
             rel, ok = join_motion(rel_l, est, float(step))
             rels.append(rel)
             used.append(ok)
-        reasons: dict[str, int] = {}
-        for est in estimates:
-            if not est.ok:
-                reasons[est.reason] = reasons.get(est.reason, 0) + 1
         rel_arr = np.array(rels).reshape(-1, 4, 4)
         self.reset()
         return EpipolarPrediction(
             poses=integrate(rel_arr), relative=pose_to_vector(rel_arr), locations=None, sigma=None,
             indices=np.arange(n, dtype=np.int64) * k, learned=learned_vec, geometric=np.array(used, dtype=bool),
-            steps=np.asarray(steps, dtype=np.float64),
-            tracks=np.array([e.tracks for e in estimates], dtype=np.int64),
-            inliers=np.array([e.inliers for e in estimates], dtype=np.int64), reasons=reasons,
-            ground=on_ground, ground_reasons=ground_reasons,
+            steps=steps, tracks=np.array([e.tracks for e in estimates], dtype=np.int64),
+            inliers=np.array([e.inliers for e in estimates], dtype=np.int64),
+            reasons=dict(Counter(e.reason for e in estimates if not e.ok)),
+            ground=np.array([p is not None and p.ok for p in planes], dtype=bool),
+            ground_reasons=dict(Counter(p.reason for p in planes if p is not None and not p.ok)),
         )
 
     def step(self, frame: np.ndarray | str | os.PathLike[str]) -> np.ndarray:

@@ -20,7 +20,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ramvo.experiment.engines import ENGINE_ROWS, engine_rows, format_engines
+from ramvo.experiment.engines import DEFAULT_ENGINES, ENGINE_ROWS, engine_rows, format_engines
 from ramvo.experiment.loo import CALIBRATED, calibrate_folds
 from ramvo.fileio import write_json
 
@@ -33,7 +33,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="the KITTI-layout root the folds trained on")
     ap.add_argument("--out", type=Path, required=True, help="folder for results.json and engines.md")
     ap.add_argument("--checkpoint", default="last.pt", help="checkpoint of each fold (default last.pt)")
-    ap.add_argument("--engines", nargs="+", default=[e for e in ENGINE_ROWS if e not in ("calibrated", "deepvo-small")],
+    ap.add_argument("--engines", nargs="+", default=list(DEFAULT_ENGINES),
                     choices=list(ENGINE_ROWS), help="engines to run (default all; calibrated with --calibrate)")
     ap.add_argument("--calibrate", action="store_true",
                     help="calibrate each fold on the other folds' held-out drives and add its row")

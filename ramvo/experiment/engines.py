@@ -27,7 +27,7 @@ from ..metrics import evaluate
 from ..predict import Odometry
 from ..sources import sequence_camera
 
-__all__ = ["ENGINE_ROWS", "YAW_BANDS_DEG", "motion_readout", "engine_rows", "summarise_engines",
+__all__ = ["ENGINE_ROWS", "LEARNED_BASELINES", "DEFAULT_ENGINES", "YAW_BANDS_DEG", "motion_readout", "engine_rows", "summarise_engines",
            "format_engines", "format_seeds"]
 
 #: Bands of true yaw a frame (degrees) in which read/true yaw is reported.
@@ -45,6 +45,10 @@ ENGINE_ROWS = {
     "classical-gt": "classical VO, ground-truth scale",
     "constant": "constant motion",
 }
+#: Engines that are models of their own, each needing its checkpoint of every fold (``baselines``).
+LEARNED_BASELINES = ("deepvo-small",)
+#: The engines :func:`engine_rows` runs by default: those that need no other checkpoint than the fold's.
+DEFAULT_ENGINES = tuple(e for e in ENGINE_ROWS if e != "calibrated" and e not in LEARNED_BASELINES)
 
 
 def motion_readout(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
@@ -88,7 +92,7 @@ def _figures(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
 
 
 def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives: Mapping[str, Sequence[str]],
-                engines: Sequence[str] = tuple(e for e in ENGINE_ROWS if e not in ("calibrated", "deepvo-small")),
+                engines: Sequence[str] = DEFAULT_ENGINES,
                 max_frames: int | None = None,
                 calibrated: Mapping[str, str | Path] | None = None,
                 baselines: Mapping[str, Mapping[str, str | Path]] | None = None) -> list[dict[str, Any]]:
@@ -104,7 +108,7 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
     if "calibrated" in engines and (calibrated is None or set(calibrated) != set(folds)):
         raise ExperimentError("engine 'calibrated' needs each fold's calibrated checkpoint")
     baselines = baselines or {}
-    for name in (e for e in engines if e == "deepvo-small"):
+    for name in (e for e in engines if e in LEARNED_BASELINES):
         if name not in baselines or set(baselines[name]) != set(folds):
             raise ExperimentError(f"engine {name!r} needs its checkpoint of each fold (trained without the drive)")
     rows: list[dict[str, Any]] = []
