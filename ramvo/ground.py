@@ -124,7 +124,7 @@ def plane_height(points: np.ndarray, settings: GroundSettings = GroundSettings()
     if m < settings.min_points:
         return None, 0
     rng = rng if rng is not None else np.random.default_rng(settings.seed)
-    idx = np.argsort(rng.random((settings.iterations, m)), axis=1)[:, :3]
+    idx = np.argpartition(rng.random((settings.iterations, m)), 2, axis=1)[:, :3]  # 3 distinct points a draw
     s = points[idx]  # [I, 3, 3]
     n = np.cross(s[:, 1] - s[:, 0], s[:, 2] - s[:, 0])
     norm = np.linalg.norm(n, axis=1)
@@ -144,7 +144,7 @@ def plane_height(points: np.ndarray, settings: GroundSettings = GroundSettings()
         return None, int(inl.sum())
     on = points[inl]
     centre = on.mean(axis=0)
-    normal = np.linalg.svd(on - centre)[2][2]
+    normal = np.linalg.svd(on - centre, full_matrices=False)[2][2]  # V only: U would be [k, k]
     normal = normal if normal[1] >= 0 else -normal
     height = float(normal @ centre)
     if normal[1] < cos_tilt or height <= 0:

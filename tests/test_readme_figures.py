@@ -71,4 +71,8 @@ def test_the_cost_table_is_docs_runs_engines_bench_pipeline():
         assert float(cells[4]) == round(r["cpu_bound_frames_s"])
         stages = [round(r["cpu_ms"][k], 1) for k in ("decode", "preprocess", "forward")]
         assert [float(v) for v in cells[3].split(",")[:3]] == stages, (engine, geometry)
+        tracking = cells[3].split(",")[3].strip()
+        expected = ("-" if "track" not in r["cpu_ms"] else f"{r['cpu_ms']['track']:.1f}"
+                    + (f" + {r['cpu_ms']['ground']:.1f}" if "ground" in r["cpu_ms"] else ""))
+        assert tracking == expected, (engine, geometry)
     assert seen == set(bench)
