@@ -1,16 +1,14 @@
-"""scripts/loo_table.py: the leave-one-out table of scripts/run_loo.sh."""
+"""The leave-one-out table (ramvo.experiment.loo.loo_table; `ramvo experiment --preset loo`)."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from conftest import KITTI, needs_kitti, run_history
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "loo_table.py"
+from ramvo.experiment.loo import loo_table
 
 
 def _fold(folder: Path, rpe: list[float]) -> None:
@@ -21,12 +19,8 @@ def _fold(folder: Path, rpe: list[float]) -> None:
                                 "val_rpe_trans": value, "val_rpe_rot": 2 * value, "val_t_rel": None}) + "\n")
 
 
-def _table(runs: Path, *extra: str) -> str:
-    proc = subprocess.run([sys.executable, str(SCRIPT), str(runs), *extra], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert (runs / "loo.png").stat().st_size > 0
-    return (runs / "loo.md").read_text()
+def _table(runs: Path) -> str:
+    return loo_table(runs).markdown
 
 
 def test_a_fold_is_the_mean_of_its_last_three_epochs_and_a_recipe_the_mean_of_its_folds(tmp_path: Path):
@@ -59,7 +53,13 @@ def test_constant_motion_rows_from_the_other_three_drives(tmp_path: Path):
     half[:, :3, 3] *= 0.5  # the last validation saw the car at half its speed
     (tmp_path / "a" / "loo-07" / "val").mkdir()
     write_kitti(tmp_path / "a" / "loo-07" / "val" / "07.txt", half)
-    table = _table(tmp_path, "--data", str(KITTI))
+    from conftest import run_cli
+
+    proc = run_cli("experiment", "--preset", "loo", "--data", KITTI, "--out", tmp_path)  # the table only
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "loo.md").read_text()
+    assert table in proc.stdout and (tmp_path / "loo.png").stat().st_size > 0
+    assert json.loads((tmp_path / "results.json").read_text())["folds"][0]["drive"] == "07"
     assert "| 0.200 | 0.400 | 0.50 | 1.00 |" in next(line for line in table.splitlines() if line.startswith("| a | 07 |"))
     # 07's constant motion: the mean step of 00, 02 and 05, as in the budget table (0.401 m, 14.33 m)
     row = next(line for line in table.splitlines() if line.startswith("| constant motion | 07 |"))
@@ -94,9 +94,9 @@ def loo_root(tmp_path_factory) -> Path:
 
 
 def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, tmp_path: Path):
-    """`ramvo experiment --preset loo` trains fold 07 exactly as scripts/run_loo.sh's `ramvo train`
-    call does (same config, same split, same figures to the last digit), then tables it with
-    constant motion's row."""
+    """`ramvo experiment --preset loo` trains fold 07 exactly as the `ramvo train` call that made the
+    committed leave-one-out runs (docs/runs/loo/commands.txt: same config, same split, same figures
+    to the last digit), then tables it with constant motion's row."""
     from conftest import run_cli, tiny_overrides
 
     sets = [a for o in tiny_overrides() for a in ("--set", o)]
@@ -126,3 +126,12 @@ def test_a_pretrained_recipe_needs_its_pretraining(tmp_path: Path):
     proc = run_cli("experiment", "--preset", "loo", "--recipe", "kitti-subset", "--data", tmp_path,
                    "--out", tmp_path / "o")
     assert "--init-from" in refused(proc, "experiment")
+
+
+def test_the_table_only_call_refuses_training_flags_and_a_missing_folder(tmp_path: Path):
+    from conftest import refused, run_cli
+
+    proc = run_cli("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path, "--folds", "07")
+    assert "--recipe" in refused(proc, "experiment")
+    proc = run_cli("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path / "none")
+    assert "no folder" in refused(proc, "experiment", str(tmp_path / "none"))

@@ -19,7 +19,7 @@ def test_no_pretraining_renders_a_drive_of_the_shared_subset():
 
 
 def test_the_bundled_pretraining_is_the_shell_scripts_config():
-    """synth-gt is what scripts/pretrain_synth.sh trained: anchored-256 with step_loss=1, 14 epochs
+    """synth-gt is what the committed pretraining (docs/runs/pretrain-synth) trained: anchored-256 with step_loss=1, 14 epochs
     on the split train=04,06,09:val=10: the committed run's config but for its CPU budget (2,400 s
     when it was started; a budget only ends a run, and the rerun without one matched it)."""
     p = PRETRAININGS["synth-gt"]

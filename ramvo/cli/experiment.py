@@ -2,6 +2,10 @@
 
     ramvo experiment --preset table2 --data ROOT --seeds 3 --out DIR [--epochs E] [--set k=v]
         [--set CONFIG:k=v] [--init-from CONFIG=CKPT]
+    ramvo experiment --preset table2 --recipe cpu-epochs|pretrained --data ROOT --out DIR [--poses DIR]
+    ramvo experiment --preset loo [--recipe NAME] --data ROOT --out DIR     (no recipe: the table only)
+    ramvo experiment --preset pretrain --recipe synth-gt --data POSES --out DIR
+    ramvo experiment --preset bundled --data ROOT --poses POSES --out DIR
 
 Runs are kept in ``DIR/runs`` under their config hash: calling the command again
 skips finished trainings, resumes unfinished ones and reuses cached evaluations.
@@ -10,6 +14,7 @@ skips finished trainings, resumes unfinished ones and reuses cached evaluations.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 PRESETS_HELP = {
     "table2": "1 centre / 1 random / 4 / 8 / 8 random / 12 glimpses (Table II)",
@@ -19,6 +24,8 @@ PRESETS_HELP = {
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
     "budget": "8 learned, 8 random, 1 centred glimpses and DeepVO-small at equal training CPU time",
     "loo": "a recipe (--recipe) left out one drive at a time on the shared KITTI subset (00, 02, 05, 07)",
+    "bundled": "the bundled kitti-subset weights: the pretraining synth-gt (--poses), then the loo recipe kitti-subset's "
+               "fold 07, seed 3; writes OUT/kitti-subset.pt",
     "pretrain": "a synthetic pretraining (--recipe synth-gt or synth-gt-wide) on streets along real drives' "
                 "poses (--data: KITTI's poses/)",
 }
@@ -32,8 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default=None,
                    help="paper, shared-subset, loo-XX, synthetic or train=A,B:val=C (default: paper for full KITTI, shared-subset "
                         "for the project's KITTI excerpt, synthetic otherwise)")
-    p.add_argument("--seeds", type=int, default=1, metavar="N",
-                   help="train each config with seeds 0..N-1 (default 1)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="train each config with seeds 0..N-1 (default 1; with a table --recipe, the recipe's: 3)")
     p.add_argument("--out", required=True, help="experiment folder (runs, predictions, results.*)")
     p.add_argument("--epochs", type=int, default=None, help="epochs of every config (default: the config's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -43,13 +50,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "name), e.g. a pretraining; repeatable. `--set CONFIG:key=value` overrides one "
                         "config's field")
     p.add_argument("--recipe", default=None, metavar="NAME",
-                   help="with --preset loo: the recipe (kitti-subset, the bundled weights'; anchored, "
-                        "anchored-step1, anchored-step1-static, deepvo-small); --init-from CKPT names the "
+                   help="with --preset loo: the recipe to train (kitti-subset, the bundled weights'; the others: "
+                        "ramvo.experiment.loo.RECIPES), then the table of every recipe in --out (without --recipe: "
+                        "only the table); --init-from CKPT names the "
                         "pretraining a pretrained recipe fine-tunes, --set budget_cpu_s=S a fold's budget "
-                        "(default 360). With --preset pretrain: the pretraining (synth-gt, the bundled "
+                        "(default 360). With a table preset: how it is trained on the CPU (cpu-epochs, cpu-budget, "
+                        "pretrained; ramvo.experiment.table_recipes). With --preset pretrain: the pretraining (synth-gt, the bundled "
                         "weights'; synth-gt-wide)")
+    p.add_argument("--poses", default=None, metavar="DIR",
+                   help="with --preset bundled or --recipe pretrained: the ground-truth poses of the pretraining's "
+                        "drives 04, 06, 09, 10 (KITTI's poses/, e.g. ../shared/data/kitti-poses; bundled's default: "
+                        "DATA/poses)")
     p.add_argument("--streets", default=None, metavar="DIR",
-                   help="with --preset pretrain: the folder of the rendered streets, shared by every "
+                   help="with --preset pretrain or bundled: the folder of the rendered streets, shared by every "
                         "pretraining (default OUT/streets)")
     p.add_argument("--seed", type=int, default=None, metavar="S",
                    help="with --preset loo: train only seed S (into RECIPE-seedS; 0 into RECIPE), "
@@ -70,20 +83,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import shlex
     import sys
-    from pathlib import Path
-
     from ramvo.errors import ExperimentError
     from ramvo.experiment import ExperimentOptions, run_experiment
     from ramvo.predict import resolve_checkpoint
 
+    from ramvo.experiment.table_recipes import TABLE_RECIPES, run_table
+
+    if args.poses is not None and args.preset != "bundled" and args.recipe is None:
+        raise ExperimentError("--poses belongs to --preset bundled and to a table --recipe that pretrains")
     if args.preset == "loo":
         return _run_loo(args)
     if args.preset == "pretrain":
         return _run_pretrain(args)
-    if args.recipe is not None or args.folds is not None or args.seed is not None:
-        raise ExperimentError("--recipe, --seed and --folds belong to --preset loo (--recipe also to --preset pretrain)")
+    if args.preset == "bundled":
+        return _run_bundled(args)
+    if args.folds is not None or args.seed is not None:
+        raise ExperimentError("--seed and --folds belong to --preset loo")
     if args.streets is not None:
-        raise ExperimentError("--streets belongs to --preset pretrain")
+        raise ExperimentError("--streets belongs to --preset pretrain or bundled")
+    recipe = TABLE_RECIPES.get(args.recipe) if args.recipe is not None else None
+    if args.recipe is not None and recipe is None:
+        raise ExperimentError(f"unknown table recipe {args.recipe!r}; choose one of {', '.join(TABLE_RECIPES)}")
 
     init_from = {}
     for text in args.init_from:
@@ -92,11 +112,11 @@ def run(args: argparse.Namespace) -> int:
             raise ExperimentError(f"--init-from {text!r} is not of the form CONFIG=CKPT "
                                   "(e.g. anchored-256=runs/pretrain/checkpoints/last.pt)")
         init_from[name.strip()] = resolve_checkpoint(ckpt.strip())
-    res = run_experiment(ExperimentOptions(
+    opts = ExperimentOptions(
         preset=args.preset,
         data=Path(args.data),
         out=Path(args.out),
-        seeds=args.seeds,
+        seeds=args.seeds if args.seeds is not None else (recipe.seeds if recipe is not None else 1),
         split=args.split,
         epochs=args.epochs,
         overrides=tuple(args.overrides),
@@ -107,7 +127,13 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         max_batches_per_epoch=args.max_batches,
         command="ramvo " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["experiment"] else None,
-    ))
+    )
+    if recipe is not None:
+        res = run_table(recipe.name, opts, poses=Path(args.poses) if args.poses else None)
+    else:
+        if args.poses is not None:
+            raise ExperimentError("--poses belongs to --preset bundled and to a table --recipe that pretrains")
+        res = run_experiment(opts)
     print(res.markdown)
     reused = len(res.runs) - res.trained
     runs = f"{len(res.runs)} run{'' if len(res.runs) == 1 else 's'}"
@@ -120,33 +146,44 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_loo(args: argparse.Namespace) -> int:
     """``--preset loo``: train the recipe's folds (resumable), then write and print the table."""
-    from pathlib import Path
-
     from ramvo.data.splits import SHARED_SUBSET
     from ramvo.errors import ExperimentError
-    from ramvo.experiment.loo import loo_table, run_loo
-    from ramvo.fileio import atomic_open, write_json
-    from ramvo.plots.loo import plot_loo
+    from ramvo.experiment.loo import run_loo
     from ramvo.predict import resolve_checkpoint
 
-    if args.recipe is None:
-        raise ExperimentError("--preset loo needs --recipe NAME (e.g. kitti-subset)")
+    out = Path(args.out)
+    if args.recipe is None:  # the table of what OUT holds
+        if args.init_from or args.seed is not None or args.folds is not None or args.overrides or args.epochs:
+            raise ExperimentError("--preset loo without --recipe only tables the folds in --out: "
+                                  "give --recipe NAME to train (e.g. kitti-subset)")
+        if not out.is_dir():
+            raise ExperimentError(f"no folder {out}: give --recipe NAME to train one (e.g. kitti-subset), "
+                                  "or --out the folder of earlier --preset loo runs to table them")
+        return _loo_report(out, args, recipe=None)
     if len(args.init_from) > 1 or any("=" in t for t in args.init_from):
         raise ExperimentError("--preset loo takes one --init-from CKPT: the pretraining its recipe fine-tunes")
-    out = Path(args.out)
-    if args.seed is not None and (args.seed < 0 or args.seeds != 1):
+    if args.seed is not None and (args.seed < 0 or args.seeds not in (None, 1)):
         raise ExperimentError("--seed S takes one seed S >= 0; leave out --seeds with it")
-    seeds: list[int | None] = [None, *range(1, args.seeds)]  # seed 0 is the config's: its folder has no suffix
+    seeds: list[int | None] = [None, *range(1, args.seeds or 1)]  # seed 0 is the config's: its folder has no suffix
     if args.seed is not None:
         seeds = [args.seed or None]
     run_loo(args.recipe, Path(args.data), out, seeds, tuple(args.folds or SHARED_SUBSET),
             init_from=resolve_checkpoint(args.init_from[0]) if args.init_from else None,
             overrides=tuple(args.overrides), cache_dir=Path(args.cache) if args.cache else None,
             progress=not args.no_progress, max_batches_per_epoch=args.max_batches, epochs=args.epochs or 1000)
+    return _loo_report(out, args, recipe=args.recipe)
+
+
+def _loo_report(out: Path, args: argparse.Namespace, recipe: str | None) -> int:
+    """Write and print the leave-one-out table of the fold folders in ``out``."""
+    from ramvo.experiment.loo import loo_table
+    from ramvo.fileio import atomic_open, write_json
+    from ramvo.plots.loo import plot_loo
+
     table = loo_table(out, Path(args.data))
     with atomic_open(out / "loo.md") as fh:
         fh.write(table.markdown)
-    write_json(out / "results.json", {"recipe": args.recipe, "data": args.data, "folds": table.rows,
+    write_json(out / "results.json", {"recipe": recipe, "data": args.data, "folds": table.rows,
                                       "recipes": table.summary, "constant_motion": table.constant})
     plot_loo(table.summary, table.curves, out / "loo.png", constant=table.constant,
              title="Leave one out: train on three of 00, 02, 05, 07, validate on the fourth")
@@ -157,8 +194,6 @@ def _run_loo(args: argparse.Namespace) -> int:
 
 def _run_pretrain(args: argparse.Namespace) -> int:
     """``--preset pretrain``: render the streets a pretraining needs, then train it (both resumable)."""
-    from pathlib import Path
-
     from ramvo.errors import ExperimentError
     from ramvo.experiment.pretraining import PRETRAININGS, run_pretraining
 
@@ -175,6 +210,26 @@ def _run_pretrain(args: argparse.Namespace) -> int:
                           max_batches_per_epoch=args.max_batches, epochs=args.epochs)
     print(f"pretrain: {args.recipe} trained {len(res.history)} epochs; its weights: {res.last_checkpoint} "
           f"(fine-tune them with --preset loo --recipe kitti-subset --init-from {res.last_checkpoint})")
+    return 0
+
+
+def _run_bundled(args: argparse.Namespace) -> int:
+    """``--preset bundled``: both stages of the bundled weights (resumable), then their file."""
+    from ramvo.errors import ExperimentError
+    from ramvo.experiment.bundled import BUNDLED, train_bundled
+
+    given = [name for name, value in (("--recipe", args.recipe), ("--folds", args.folds), ("--seed", args.seed),
+                                      ("--init-from", args.init_from), ("--set", args.overrides),
+                                      ("--configs", args.configs), ("--epochs", args.epochs)) if value]
+    if given or args.seeds not in (None, 1):
+        raise ExperimentError(f"--preset bundled is one fixed recipe: leave out {', '.join(given) or '--seeds'} "
+                              "(train variations with --preset pretrain and --preset loo)")
+    data = Path(args.data)
+    weights = train_bundled(data, Path(args.poses) if args.poses else data / "poses", Path(args.out),
+                            streets=Path(args.streets) if args.streets else None,
+                            cache_dir=Path(args.cache) if args.cache else None, progress=not args.no_progress,
+                            max_batches_per_epoch=args.max_batches)
+    print(f"bundled: the {BUNDLED.name} weights are {weights} (ship them as ramvo/weights/{BUNDLED.name}.pt)")
     return 0
 
 

@@ -3,8 +3,7 @@
 A *recipe* (:data:`RECIPES`) is a config and its overrides, and whether it fine-tunes a
 pretraining. :func:`run_loo` trains it once per fold (``loo-00`` ... ``loo-07``: train on
 three of 00, 02, 05, 07, validate on the fourth) and seed, each run with the same training
-CPU budget, resumably, into ``OUT/RECIPE[-seedS]/loo-XX`` (the layout of
-``scripts/run_loo.sh``). :func:`loo_table` reads such folders: a fold's figures are the mean
+CPU budget, resumably, into ``OUT/RECIPE[-seedS]/loo-XX``. :func:`loo_table` reads such folders: a fold's figures are the mean
 of its last three validated epochs (no epoch is chosen by the held-out drive), a recipe's
 the mean over its folds, and a recipe trained with several seeds gets the spread of its
 seeds' means. The held-out drives here chose the recipes: these are selection figures.
@@ -60,9 +59,19 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("anchored-step1", "anchored-256", ("step_loss=1",), description="with deep supervision"),
     Recipe("anchored-step1-static", "anchored-256", ("step_loss=1", "static_augment=0.2"),
            description="and 1 pair in 5 a static one"),
+    Recipe("anchored-step1-skip", "anchored-256", ("step_loss=1", "skip_augment=0.3"),
+           description="and 3 pairs in 10 spanning two frames (faster motion)"),
+    Recipe("anchored-step1-reverse", "anchored-256", ("step_loss=1", "reverse_augment=true"),
+           description="and pairs played backwards"),
+    Recipe("anchored-step1-pretrain", "anchored-256", ("step_loss=1",), pretrained=True,
+           description="anchored-step1 fine-tuning a synthetic pretraining"),
+    Recipe("anchored-step1-pretrain-skip", "anchored-256", ("step_loss=1", "skip_augment=0.3"), pretrained=True,
+           description="anchored-step1-pretrain with 3 pairs in 10 spanning two frames"),
+    Recipe("anchored-step1-pretrain-lr1e-4", "anchored-256", ("step_loss=1", "lr=1e-4"), pretrained=True,
+           description="anchored-step1-pretrain at a third of the learning rate"),
     Recipe("kitti-subset", "anchored-256", ("step_loss=1", "static_augment=0.2"), pretrained=True,
-           description="the bundled weights' recipe (run_loo.sh's anchored-step1-pretrain14-static): "
-           "fine-tunes the 14-epoch synthetic pretraining"),
+           description="the bundled weights' recipe (anchored-step1-static fine-tuning the 14-epoch synthetic "
+           "pretraining synth-gt; its runs were once named anchored-step1-pretrain14-static)"),
     Recipe("kitti-subset-wide", "anchored-256", ("step_loss=1", "static_augment=0.2"), pretrained=True,
            description="the bundled recipe's fine-tuning of the pretraining synth-gt-wide (08 as well: 2.4x "
            "the motion at equal updates)"),

@@ -366,10 +366,12 @@ def run_experiment(opts: ExperimentOptions) -> ExperimentResult:
 
     out = check_output_dir(opts.out, "experiment folder")
     runs_dir.mkdir(exist_ok=True)
-    log.info("experiment %s: %s (%s x %s) and %s on split %s (train %s; test %s)",
+    held = (f"validation {' '.join(split.val)}, evaluated" if list(split.test) == list(split.val)
+            else f"validation {' '.join(split.val)}; test {' '.join(split.test)}")
+    log.info("experiment %s: %s (%s x %s) and %s on split %s (train %s; %s)",
              preset.name, plural(len(runs), "run"), plural(len(preset.configs), "config"),
              plural(opts.seeds, "seed"), plural(len(preset.baselines), "baseline"), split.name,
-             " ".join(sets["train"]), " ".join(sets["test"]))
+             " ".join(sets["train"]), held)
 
     per_sequence: list[dict[str, Any]] = []
     run_log: list[dict[str, Any]] = []

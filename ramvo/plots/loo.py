@@ -1,4 +1,4 @@
-"""Leave-one-out recipe comparison (``scripts/loo_table.py``): which recipe generalises.
+"""Leave-one-out recipe comparison (``ramvo experiment --preset loo``): which recipe generalises.
 
 The top row is one panel per figure (t_rel, r_rel, RPE in translation and rotation): a
 recipe per line (its number of seeds, and of drives where not all, in brackets), a small

@@ -1,0 +1,61 @@
+"""The recipe of the bundled ``kitti-subset`` weights, as one resumable call.
+
+Two stages, each a preset of its own:
+
+1. the synthetic pretraining ``synth-gt`` (:mod:`~ramvo.experiment.pretraining`, 14 epochs on
+   the streets rendered along the real drives 04, 06, 09; 10 validates);
+2. fold 07 of the leave-one-out recipe ``kitti-subset`` (:mod:`~ramvo.experiment.loo`): train
+   00, 02, 05, validation 07, seed 3, 6 training CPU-minutes, fine-tuning stage 1's last weights.
+
+Stage 2's best validation checkpoint (lowest RPE on 07, the validation drive: it chose the epoch,
+and seed 3 among seeds 0-4, see docs/bundled.md) is written, stripped to what prediction needs,
+to ``OUT/kitti-subset.pt``: the file that ships as ``ramvo/weights/kitti-subset.pt``.
+
+    ramvo experiment --preset bundled --data KITTI_ROOT --poses KITTI_POSES --out runs/kitti-subset
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..checkpoint import strip_checkpoint
+from .loo import run_loo
+from .pretraining import run_pretraining
+
+__all__ = ["BundledRecipe", "BUNDLED", "train_bundled"]
+
+
+@dataclass(frozen=True)
+class BundledRecipe:
+    """The stages of the bundled weights (see the module docstring)."""
+
+    pretraining: str = "synth-gt"
+    """The stage-1 pretraining (:data:`~ramvo.experiment.pretraining.PRETRAININGS`), its own epochs."""
+    recipe: str = "kitti-subset"
+    fold: str = "07"
+    seed: int = 3
+    name: str = "kitti-subset"
+    """The bundled name, and the file stem of the weights written."""
+
+
+BUNDLED = BundledRecipe()
+
+
+def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = None, cache_dir: Path | None = None,
+                  progress: bool = False, max_batches_per_epoch: int | None = None,
+                  recipe: BundledRecipe = BUNDLED) -> Path:
+    """Train both stages into ``OUT/pretrain`` and ``OUT/finetune`` (each resumes where it was
+    interrupted, a finished one is not repeated) and write ``OUT/<name>.pt``; returns its path.
+
+    ``data``: a KITTI root with sequences 00, 02, 05, 07; ``poses``: the folder of the pretraining
+    drives' ground-truth poses (or a KITTI root holding it); ``streets``: the rendered streets'
+    folder (default ``OUT/streets``).
+    """
+    out = Path(out)
+    pre = run_pretraining(recipe.pretraining, Path(poses), out / "pretrain", streets=streets,
+                          cache_dir=cache_dir, progress=progress, max_batches_per_epoch=max_batches_per_epoch)
+    fold, = run_loo(recipe.recipe, Path(data), out / "finetune", seeds=(recipe.seed,), folds=(recipe.fold,),
+                    init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
+                    max_batches_per_epoch=max_batches_per_epoch)
+    return strip_checkpoint(fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt")

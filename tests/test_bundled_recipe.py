@@ -1,0 +1,73 @@
+"""ramvo.experiment.bundled: the bundled weights' recipe as one preset (`--preset bundled`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import refused, run_main
+
+from ramvo.experiment import bundled
+from ramvo.experiment.bundled import BUNDLED, train_bundled
+from ramvo.experiment.loo import recipe_config
+from ramvo.experiment.pretraining import PRETRAININGS
+
+WEIGHTS = Path(bundled.__file__).resolve().parents[1] / "weights" / f"{BUNDLED.name}.pt"
+
+
+def test_the_recipe_is_the_one_that_made_the_shipped_weights():
+    """The fine-tuning's config (seed included) and split equal what the shipped checkpoint stores;
+    stage 1 is the 14-epoch synth-gt."""
+    state = torch.load(WEIGHTS, map_location="cpu", weights_only=True)
+    assert state["split"] == f"loo-{BUNDLED.fold}"
+    assert recipe_config(BUNDLED.recipe, seed=BUNDLED.seed).to_dict() == state["config"]
+    assert PRETRAININGS[BUNDLED.pretraining].epochs == 14
+
+
+def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """Stage 2 fine-tunes stage 1's last weights on fold 07 with seed 3; its best checkpoint is
+    written, stripped, to OUT/kitti-subset.pt."""
+    calls = {}
+
+    class Pre:
+        last_checkpoint = tmp_path / "pre-last.pt"
+
+    def pretraining(name, poses, out, **kw):
+        calls["pre"] = (name, poses, out, kw.get("streets"))
+        return Pre()
+
+    def loo(recipe, data, out, seeds, folds, init_from, **kw):
+        calls["loo"] = (recipe, data, out, tuple(seeds), tuple(folds), init_from)
+        fold = out / f"{recipe}-seed{seeds[0]}" / f"loo-{folds[0]}"
+        (fold / "checkpoints").mkdir(parents=True)
+        return [fold]
+
+    def strip(src, dst):
+        calls["strip"] = (Path(src), Path(dst))
+        return Path(dst)
+
+    monkeypatch.setattr(bundled, "run_pretraining", pretraining)
+    monkeypatch.setattr(bundled, "run_loo", loo)
+    monkeypatch.setattr(bundled, "strip_checkpoint", strip)
+    out = train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run")
+    assert out == tmp_path / "run" / "kitti-subset.pt"
+    assert calls["pre"] == ("synth-gt", tmp_path / "poses", tmp_path / "run" / "pretrain", None)
+    assert calls["loo"] == ("kitti-subset", tmp_path / "kitti", tmp_path / "run" / "finetune", (3,), ("07",),
+                            Pre.last_checkpoint)
+    assert calls["strip"] == (tmp_path / "run" / "finetune" / "kitti-subset-seed3" / "loo-07" / "checkpoints"
+                              / "best.pt", out)
+
+
+@pytest.mark.parametrize("extra, word", [(["--set", "lr=1"], "--set"), (["--seed", "1"], "--seed"),
+                                         (["--recipe", "anchored"], "--recipe"), (["--seeds", "2"], "--seeds")])
+def test_the_preset_refuses_variations(tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str],
+                                       word: str):
+    proc = run_main(capsys, "experiment", "--preset", "bundled", "--data", tmp_path, "--out", tmp_path / "o", *extra)
+    assert word in refused(proc, "experiment")
+
+
+def test_poses_belongs_to_the_bundled_preset(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    proc = run_main(capsys, "experiment", "--preset", "baselines", "--data", tmp_path, "--out", tmp_path / "o",
+                    "--poses", tmp_path)
+    assert "--preset bundled" in refused(proc, "experiment")
