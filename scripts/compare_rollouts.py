@@ -1,18 +1,20 @@
 """How a checkpoint predicts a sequence with K sampled rollouts against its deterministic policy.
 
     python scripts/compare_rollouts.py --checkpoint kitti-subset --data $RAMVO_KITTI --seq 07 \
-        --rollouts 0 1 2 4 8 --seeds 0 1
+        --rollouts 0 1 2 4 8 --seeds 0 1 [--json OUT.json]
 
 K = 0 is the policy's means (the first glimpse at the centre where it is random); K >= 1
 averages the poses of K rollouts whose draws are fixed by the seed (what ``ramvo predict
 --rollouts K --seed S`` runs). Prints one Markdown row per (K, seed): the normalised pose
-loss, ATE (SE(3)-aligned) and RPE, and t_rel / r_rel where the sequence is long enough.
+loss, ATE (SE(3)-aligned) and RPE, and t_rel / r_rel where the sequence is long enough;
+``--json`` also writes the rows, with the command and the CPU, to a file.
 Judge on a sequence the checkpoint was not trained on.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 
@@ -24,6 +26,7 @@ def main() -> None:
     p.add_argument("--rollouts", type=int, nargs="+", default=[0, 1, 2, 4])
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--json", default=None, metavar="OUT", help="also write the rows to this JSON file")
     args = p.parse_args()
 
     import numpy as np
@@ -32,6 +35,8 @@ def main() -> None:
     from ramvo.data.cache import build_cache
     from ramvo.data.dataset import PairDataset
     from ramvo.data.targets import integrate_targets
+    from ramvo.device import cpu_info
+    from ramvo.fileio import write_json
     from ramvo.geometry import rebase
     from ramvo.metrics import evaluate
     from ramvo.predict import Odometry
@@ -46,6 +51,7 @@ def main() -> None:
     print(f"{args.checkpoint} on {args.seq} ({len(ds)} pairs), {torch.get_num_threads()} thread(s)\n")
     print("| rollouts K | seed | loss | ATE m | RPE trans m | RPE rot deg | t_rel % | r_rel deg/100m | s |")
     print("|---|---|---|---|---|---|---|---|---|")
+    rows = []
     for k in args.rollouts:
         for seed in (args.seeds if k > 0 else [0]):
             vo = Odometry.from_checkpoint(args.checkpoint, rollouts=k, seed=seed)
@@ -61,6 +67,12 @@ def main() -> None:
             label = "0 (means)" if k == 0 else str(k)
             print(f"| {label} | {seed if k else '-'} | {loss:.3f} | {f('ate', 3)} | {f('rpe_trans', 4)} | "
                   f"{f('rpe_rot', 4)} | {f('t_rel', 2)} | {f('r_rel', 2)} | {seconds:.0f} |", flush=True)
+            rows.append({"rollouts": k, "seed": seed if k else None, "loss": loss, "seconds": seconds,
+                         **{key: r.get(key) for key in ("ate", "rpe_trans", "rpe_rot", "t_rel", "r_rel")}})
+    if args.json:
+        write_json(args.json, {"command": "python scripts/compare_rollouts.py " + " ".join(sys.argv[1:]),
+                               "checkpoint": args.checkpoint, "sequence": args.seq, "pairs": len(ds),
+                               "threads": torch.get_num_threads(), "cpu": cpu_info().describe(), "rows": rows})
 
 
 if __name__ == "__main__":

@@ -36,13 +36,21 @@ def test_the_four_ways_have_the_true_motions_and_the_models_predictions(tiny_run
     assert again == r
 
 
-def test_cli_prints_one_row_a_run(tiny_run, tiny_data, cache_dir):
+def test_cli_prints_one_row_a_run_and_writes_the_same_to_json(tiny_run, tiny_data, cache_dir, tmp_path):
+    import json
+
+    out = tmp_path / "probe.json"
     proc = subprocess.run([sys.executable, str(SCRIPT), str(tiny_run), "--data", str(tiny_data),
-                           "--cache", str(cache_dir)], capture_output=True, text=True, timeout=300)
+                           "--cache", str(cache_dir), "--json", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     rows = [line for line in proc.stdout.splitlines() if line.startswith("| ")]
     assert len(rows) == 2 and str(tiny_run) in rows[1]
-    assert len(re.findall(r"[+-]\d+\.\d{3} / [+-]\d+\.\d{3}", rows[1])) == 4
+    cells = re.findall(r"([+-]\d+\.\d{3}) / ([+-]\d+\.\d{3})", rows[1])
+    assert len(cells) == 4
+    saved = json.loads(out.read_text())
+    assert saved["command"].startswith("python scripts/motion_probe.py") and saved["rows"][0]["run"] == str(tiny_run)
+    assert [(f"{saved['rows'][0][w]['true']:+.3f}", f"{saved['rows'][0][w]['predicted']:+.3f}")
+            for w in ("plain", "skipped", "static", "swapped")] == cells
 
 
 def test_overfit_probe_trains_and_reports_the_plain_and_reversed_predictions(tiny_data, tmp_path):
