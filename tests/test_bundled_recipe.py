@@ -71,3 +71,12 @@ def test_poses_belongs_to_the_bundled_preset(tmp_path: Path, capsys: pytest.Capt
     proc = run_main(capsys, "experiment", "--preset", "baselines", "--data", tmp_path, "--out", tmp_path / "o",
                     "--poses", tmp_path)
     assert "--preset bundled" in refused(proc, "experiment")
+
+
+def test_missing_pretraining_poses_name_the_flag_to_give(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    """Without --poses the poses are looked for in DATA/poses; the refusal names --poses, and
+    nothing is written."""
+    (tmp_path / "kitti" / "poses").mkdir(parents=True)
+    proc = run_main(capsys, "experiment", "--preset", "bundled", "--data", tmp_path / "kitti", "--out", tmp_path / "o")
+    assert "--poses" in refused(proc, "experiment", "04.txt", str(tmp_path / "kitti" / "poses"))
+    assert not (tmp_path / "o").exists()

@@ -54,7 +54,8 @@ def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = Non
     """
     out = Path(out)
     pre = run_pretraining(recipe.pretraining, Path(poses), out / "pretrain", streets=streets,
-                          cache_dir=cache_dir, progress=progress, max_batches_per_epoch=max_batches_per_epoch)
+                          cache_dir=cache_dir, progress=progress, max_batches_per_epoch=max_batches_per_epoch,
+                          poses_flag="--poses")
     fold, = run_loo(recipe.recipe, Path(data), out / "finetune", seeds=(recipe.seed,), folds=(recipe.fold,),
                     init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
                     max_batches_per_epoch=max_batches_per_epoch)

@@ -85,15 +85,16 @@ def _frames(path: Path) -> int:
 
 
 def render_streets(poses: Path, out: Path, drives: Sequence[str], workers: int = 2,
-                   progress: bool = False) -> Path:
+                   progress: bool = False, flag: str = "--data") -> Path:
     """Render a street along each drive's ground-truth poses into ``out`` (KITTI layout, the
     world seeded by the drive's name, as ``ramvo synth --sequences XX --poses XX.txt``); a drive
-    already written whole is skipped. Returns ``out``."""
+    already written whole is skipped. Returns ``out``. ``flag``: the option that gave ``poses``
+    (named when they are missing)."""
     poses = poses_folder(poses)
     missing = [d for d in drives if not (poses / f"{d}.txt").is_file()]
     if missing:
         raise ExperimentError(f"no ground-truth poses {', '.join(f'{d}.txt' for d in missing)} in {poses}: give "
-                              f"--data the folder of {', '.join(f'{d}.txt' for d in drives)} (KITTI's poses/, "
+                              f"{flag} the folder of {', '.join(f'{d}.txt' for d in drives)} (KITTI's poses/, "
                               "e.g. ../shared/data/kitti-poses) or a KITTI root holding it")
     out = Path(out)
     for drive in drives:
@@ -110,7 +111,7 @@ def render_streets(poses: Path, out: Path, drives: Sequence[str], workers: int =
 def run_pretraining(name: str, poses: Path, out: Path, streets: Path | None = None,
                     overrides: Sequence[str] = (), config: str | None = None, cache_dir: Path | None = None,
                     progress: bool = False, max_batches_per_epoch: int | None = None,
-                    epochs: int | None = None) -> TrainResult:
+                    epochs: int | None = None, poses_flag: str = "--data") -> TrainResult:
     """Render the pretraining's streets (into ``streets``, default ``OUT/streets``) and train it
     (``config``: another preset, see :func:`pretraining_config`) into the run folder ``OUT``,
     resuming an interrupted run; a finished one trains no further."""
@@ -118,7 +119,8 @@ def run_pretraining(name: str, poses: Path, out: Path, streets: Path | None = No
     shared = sorted(set(p.drives) & set(SHARED_SUBSET))
     if shared:  # a guard for new entries of PRETRAININGS
         raise ExperimentError(f"pretraining {name!r} renders {', '.join(shared)}, drives of the shared subset")
-    root = render_streets(poses, Path(streets) if streets else Path(out) / "streets", p.drives, progress=progress)
+    root = render_streets(poses, Path(streets) if streets else Path(out) / "streets", p.drives, progress=progress,
+                          flag=poses_flag)
     run = Path(out)
     return train(pretraining_config(name, overrides, config),
                  TrainOptions(data=root, split=p.split, out=run, epochs=epochs or p.epochs,

@@ -147,7 +147,7 @@ def run_table(recipe_name: str, opts: ExperimentOptions, poses: Path | None = No
                                   config=config if own else None,
                                   overrides=pretraining_overrides(recipe, opts.preset, config) if own else (),
                                   cache_dir=opts.cache_dir, progress=opts.progress,
-                                  max_batches_per_epoch=opts.max_batches_per_epoch)
+                                  max_batches_per_epoch=opts.max_batches_per_epoch, poses_flag="--poses")
             init_from[config] = res.last_checkpoint
     overrides = (*table_overrides(recipe, opts.preset, preset.configs), *opts.overrides)
     return run_experiment(replace(opts, overrides=overrides, init_from=init_from,
