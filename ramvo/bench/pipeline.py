@@ -19,6 +19,7 @@ frames:
 
 from __future__ import annotations
 
+import logging
 import tempfile
 import time
 from pathlib import Path
@@ -37,6 +38,9 @@ from ..sources import image_size, sequence_camera
 from ..trajectory import save_trajectory
 from .data import frame_files
 from .options import BenchOptions
+
+#: The logger of ramvo.predict, whose calibration line each prediction of the bench would repeat.
+predict_log = logging.getLogger("ramvo.predict")
 
 __all__ = ["bench_pipeline", "PIPELINE_FRAMES"]
 
@@ -79,6 +83,15 @@ def _pairs_s(vo: Any, pairs: list[np.ndarray], reps: int = 3) -> float:
 def bench_pipeline(options: BenchOptions, checkpoint: str = "kitti-subset", frames: int = PIPELINE_FRAMES,
                    geometries: Sequence[str] = ("learned", "epipolar", "epipolar-ground")) -> list[dict[str, Any]]:
     """The rows of ``ramvo bench --pipeline`` (see the module docstring)."""
+    level = predict_log.level
+    try:
+        return _bench_pipeline(options, checkpoint, frames, geometries)
+    finally:
+        predict_log.setLevel(level)
+
+
+def _bench_pipeline(options: BenchOptions, checkpoint: str, frames: int, geometries: Sequence[str]
+                    ) -> list[dict[str, Any]]:
     threads = options.thread_count()
     model_threads = max(1, threads - 1)
     rows: list[dict[str, Any]] = []
@@ -92,6 +105,7 @@ def bench_pipeline(options: BenchOptions, checkpoint: str = "kitti-subset", fram
             torch.set_num_threads(threads)
             full = open_odometry(checkpoint, engine, camera=camera)
             full._gray(grays[0], 0)  # noqa: SLF001 - fixes the resampling, as prediction does
+            predict_log.setLevel(logging.WARNING)  # its calibration line, said once above, not every run
             inputs = [full._prepare_gray(g) for g in grays]  # noqa: SLF001
             pairs = [np.stack([a, b]) for a, b in zip(inputs[:-1], inputs[1:])][:batch]
             model_pairs_s = _pairs_s(full, pairs)
