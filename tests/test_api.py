@@ -70,4 +70,4 @@ def test_experiment_help_lists_every_preset():
     from ramvo.cli.experiment import PRESETS_HELP
     from ramvo.experiment.presets import EXPERIMENTS
 
-    assert sorted(PRESETS_HELP) == sorted([*EXPERIMENTS, "loo", "pretrain"])
+    assert sorted(PRESETS_HELP) == sorted([*EXPERIMENTS, "loo", "pretrain", "bundled"])
