@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shlex
 from pathlib import Path
@@ -31,12 +32,24 @@ def _configs(preset: str, overrides, epochs, seeds) -> dict:
 def test_cpu_epochs_builds_the_configs_of_each_committed_table(page: str):
     """Each page opens with the `ramvo experiment` call that made it; the recipe builds the same
     config for every row and seed (bf16 then, `auto` now: bf16 on the AMX CPU that ran them)."""
-    call = re.search(r"Made by `(ramvo experiment [^`]+)`", (DOCS / page).read_text()).group(1)
+    text = (DOCS / page).read_text()
+    call = re.search(r"Made by `(ramvo experiment [^`]+)`", text).group(1)
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
     args = parser.parse_args(shlex.split(call)[2:])
-    committed = _configs(args.preset, args.overrides, args.epochs, args.seeds)
     recipe = TABLE_RECIPES["cpu-epochs"]
+    if args.recipe is not None:  # made by the recipe itself: its committed results name the runs' configs
+        assert args.recipe == "cpu-epochs"
+        source = re.search(r"\]\(\.\./runs/([^)]+/results\.json)\)", text).group(1)
+        committed_runs = json.loads((DOCS.parent / "runs" / source).read_text())["runs"]
+        opts = ExperimentOptions(preset=args.preset, data=Path("."), out=Path("."), seeds=recipe.seeds,
+                                 epochs=args.epochs if args.epochs is not None else recipe.epochs,
+                                 overrides=table_overrides(recipe, args.preset, get_experiment(args.preset).configs))
+        hashes = {(r.key, r.seed): r.config.config_hash()
+                  for r in plan_runs(get_experiment(args.preset), opts, Path("r"))}
+        assert committed_runs and all(hashes[(r["config"], r["seed"])] == r["config_hash"] for r in committed_runs)
+        return
+    committed = _configs(args.preset, args.overrides, args.epochs, args.seeds)
     ours = _configs(args.preset, table_overrides(recipe, args.preset, get_experiment(args.preset).configs),
                     args.epochs if args.epochs != recipe.epochs else recipe.epochs, recipe.seeds)
     for config in committed.values():
