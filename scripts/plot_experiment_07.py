@@ -28,13 +28,13 @@ def main() -> int:
         sys.exit(f"plot_experiment_07.py: no {results}; run `ramvo experiment --preset baselines --recipe "
                  f"cpu-epochs --out {args.experiment}` first")
     runs = {r["config"]: Path(r["run"]) for r in json.loads(results.read_text())["runs"] if r["seed"] == 0}
-    preds = {
-        "RAM-VO PPO 256 (seed 0)": runs["ppo-256"] / "pred" / "07.txt",
-        "the same + epipolar + ground-plane scale": runs["ppo-256"] / "epipolar-ground" / "pred" / "07.txt",
-        "DeepVO-small (seed 0)": runs["deepvo-small"] / "pred" / "07.txt",
-        "classical VO (GT scale)": args.experiment / "baselines" / "classical" / "pred" / "07.txt",
-        "constant motion": args.experiment / "baselines" / "constant" / "pred" / "07.txt",
-    }
+    learned = {"RAM-VO PPO 256 (seed 0)": ("ppo-256", "pred"),
+               "the same + epipolar + ground-plane scale": ("ppo-256", "epipolar-ground/pred"),
+               "DeepVO-small (seed 0)": ("deepvo-small", "pred")}
+    preds = {name: runs[config] / sub / "07.txt" for name, (config, sub) in learned.items()
+             if config in runs}  # a table run with --configs has only some
+    preds["classical VO (GT scale)"] = args.experiment / "baselines" / "classical" / "pred" / "07.txt"
+    preds["constant motion"] = args.experiment / "baselines" / "constant" / "pred" / "07.txt"
     plot_trajectories(read_kitti(args.data / "poses" / "07.txt"), {k: read_kitti(v) for k, v in preds.items()},
                       args.out, title="KITTI 07, frames 0-159 (validation): 5 epochs on 00, 02, 05 (frames 0-299)")
     print(f"wrote {args.out}")
