@@ -65,6 +65,38 @@ def run_cli(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[
                           env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}, check=False)
 
 
+def run_here(*args: object) -> subprocess.CompletedProcess[str]:
+    """``ramvo ARGS`` in this process, returned as :func:`run_cli` returns it: the exit status,
+    stdout, and stderr with what a fresh process would print there (the CLI's log lines at INFO,
+    its warnings, each warning shown again). Seconds faster than a subprocess, which imports torch
+    anew; what only a process shows (output of C libraries, the interpreter's own traceback) needs
+    :func:`run_cli`."""
+    import contextlib
+    import io
+    import logging
+    import warnings
+
+    from ramvo.cli import main
+
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    mine = logging.StreamHandler(err)
+    mine.setFormatter(logging.Formatter("%(message)s"))
+    root.addHandler(mine)
+    root.setLevel(logging.INFO)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
+            warnings.simplefilter("default")
+            rc = main(argv)
+    finally:
+        for h in [h for h in root.handlers if h not in handlers]:
+            root.removeHandler(h)
+        root.setLevel(level)
+    return subprocess.CompletedProcess(argv, rc, out.getvalue(), err.getvalue())
+
+
 def run_main(capsys: pytest.CaptureFixture[str], *args: object) -> subprocess.CompletedProcess[str]:
     """``ramvo ARGS`` in this process (``ramvo.cli.main``), its output captured by ``capsys``."""
     from ramvo.cli import main

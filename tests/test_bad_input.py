@@ -1,6 +1,9 @@
-"""Bad input never crashes or writes anything: every command, through the CLI, in a subprocess.
+"""Bad input never crashes or writes anything: every command, through the CLI.
 
-Each case checks that ``ramvo CMD`` exits with status 1, that stderr is one
+The commands that import torch run in this process (:func:`conftest.run_here`: the same exit
+status and stderr, seconds faster); one case of each of them, and every case of the commands
+that do not import torch, runs in a subprocess, where only a real process shows what C
+libraries print and the interpreter's own traceback. Each case checks that ``ramvo CMD`` exits with status 1, that stderr is one
 ``ramvo CMD: error: ...`` line (after OpenCV's own complaint, where it has one)
 with no traceback that names the offending file, key or value, and that no
 output was created. Cases about the output path also check that the command
@@ -19,7 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import code_checkpoint, refused, run_cli, tiny_overrides
+from conftest import code_checkpoint, refused, run_cli, run_here, tiny_overrides
 
 TINY = [a for o in tiny_overrides() for a in ("--set", o)]
 #: a command that fails before any work must not take longer than this (a loaded machine
@@ -121,7 +124,7 @@ def _no_code_ran(request: pytest.FixtureRequest):
 
 
 def _train(b: dict[str, Path], out: Path, *extra: object, data: Path | None = None, cache: Path | None = None):
-    return run_cli("train", "--config", "ppo-256", "--data", data or b["data"], "--split", "synthetic",
+    return run_here("train", "--config", "ppo-256", "--data", data or b["data"], "--split", "synthetic",
                    "--out", out, "--cache", cache or b["cache"], "--epochs", "1", "--no-progress", "--device", "cpu",
                    *TINY, *extra)
 
@@ -179,8 +182,8 @@ def test_train_init_from_code_is_refused_before_work(bad, tmp_path):
 # ---------------------------------------------------------------- predict
 
 
-def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = None):
-    return run_cli("predict", "--checkpoint", ckpt or b["ckpt"], "--images", images, "--out", out, "--no-progress")
+def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = None, cli=run_here):
+    return cli("predict", "--checkpoint", ckpt or b["ckpt"], "--images", images, "--out", out, "--no-progress")
 
 
 @pytest.mark.parametrize("kind, words", [
@@ -193,7 +196,8 @@ def _predict(b: dict[str, Path], out: Path, images: Path, ckpt: Path | None = No
 def test_predict_bad_checkpoint(bad, tmp_path, kind, words):
     ckpt = bad["file"] / "best.pt" if kind == "inside-file" else bad[kind]
     out = tmp_path / "traj.txt"
-    last = refused(_predict(bad, out, bad["imgs_good"], ckpt), "predict", str(ckpt))
+    cli = run_cli if kind == "ckpt_code" else run_here  # the unsafe checkpoint in a real process
+    last = refused(_predict(bad, out, bad["imgs_good"], ckpt, cli), "predict", str(ckpt))
     assert words in last
     assert not out.exists()
 
@@ -224,7 +228,7 @@ def test_predict_mixed_sizes_refused_before_the_checkpoint_is_read(bad, tmp_path
 
 def test_predict_missing_video(bad, tmp_path):
     out, video = tmp_path / "traj.txt", tmp_path / "drive.mp4"
-    proc = run_cli("predict", "--checkpoint", bad["ckpt_code"], "--video", video, "--out", out)
+    proc = run_here("predict", "--checkpoint", bad["ckpt_code"], "--video", video, "--out", out)
     refused(proc, "predict", str(video))  # checked before the checkpoint is read (the marker tells)
     assert not out.exists()
 
@@ -262,7 +266,7 @@ def test_predict_outputs_that_would_destroy_inputs_or_cannot_be_made(bad, tmp_pa
         if not Path("/proc/self").is_dir():
             pytest.skip("needs Linux /proc")
         out, name = Path("/proc/ramvo-traj.txt"), "takes no new file"
-    proc = run_cli("predict", "--checkpoint", ckpt, "--images", images, "--out", out, "--no-progress", *extra)
+    proc = run_here("predict", "--checkpoint", ckpt, "--images", images, "--out", out, "--no-progress", *extra)
     last = refused(proc, "predict", str(out))
     assert name in last
     assert {p: p.read_bytes() for p in before} == before and not (tmp_path / "traj.txt").exists()
@@ -276,13 +280,13 @@ def test_predict_device_and_video_refused_before_work(bad, tmp_path, case):
     if case == "cuda-without-gpu":
         if torch.cuda.is_available():
             pytest.skip("this machine has a GPU")
-        proc = run_cli("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
+        proc = run_here("predict", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out,
                        "--device", "cuda", "--no-progress")
         assert "no CUDA GPU" in refused(proc, "predict")
     elif case == "video-is-folder":
-        proc = run_cli("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
+        proc = run_here("predict", "--checkpoint", bad["ckpt"], "--video", bad["imgs_mixed"], "--out", out)
         assert "is a folder" in refused(proc, "predict", str(bad["imgs_mixed"]))
-    else:  # FFmpeg's own complaint ("moov atom not found") is not printed before ramvo's line
+    else:  # FFmpeg's own complaint ("moov atom not found") is not printed before ramvo's line (a real process)
         video = tmp_path / "drive.mp4"
         video.write_bytes(bytes(range(256)) * 20)
         proc = run_cli("predict", "--checkpoint", bad["ckpt"], "--video", video, "--out", out)
@@ -399,15 +403,15 @@ def test_experiment_bad_input(bad, tmp_path, case):
         args["--data"] = tmp_path / "nope"
         names = [str(tmp_path / "nope")]
     t0 = time.monotonic()
-    refused(run_cli("experiment", *[x for kv in args.items() for x in kv], *extra, "--no-progress"), "experiment",
-            *names)
+    cli = run_cli if case == "preset" else run_here  # one case in a real process
+    refused(cli("experiment", *[x for kv in args.items() for x in kv], *extra, "--no-progress"), "experiment", *names)
     assert time.monotonic() - t0 < FAST_S
     assert not out.exists() and not (tmp_path / "cache").exists()
 
 
 def test_plot_out_checked_before_the_checkpoint(bad, tmp_path):
     out = tmp_path / "nodir" / "glimpses.png"
-    refused(run_cli("plot", "glimpses", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out),
+    refused(run_here("plot", "glimpses", "--checkpoint", bad["ckpt_code"], "--images", bad["imgs_mixed"], "--out", out),
             "plot", str(out))
 
 
@@ -420,10 +424,10 @@ def test_plot_trajectories_missing_gt(tmp_path):
 @pytest.mark.parametrize("case", ["config", "key"])
 def test_bench_bad_config(case):
     if case == "config":
-        last = refused(run_cli("bench", "--config", "ppo-2048", "--no-timing"), "bench", "'ppo-2048'")
+        last = refused(run_here("bench", "--config", "ppo-2048", "--no-timing"), "bench", "'ppo-2048'")
         assert "ppo-256" in last
     else:
-        last = refused(run_cli("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
+        last = refused(run_here("bench", "--config", "ppo-256", "--set", "glimps=4", "--no-timing"), "bench", "'glimps'")
         assert "glimpses" in last
 
 
@@ -443,6 +447,6 @@ def test_export_checkpoint_with_code_refused(bad, tmp_path):
 def test_export_unwritable_out_fails_before_work(bad, tmp_path, where):
     out = tmp_path / "nodir" / "model.onnx" if where == "missing-folder" else bad["file"] / "model.onnx"
     t0 = time.monotonic()
-    refused(run_cli("export", "--checkpoint", bad["ckpt_code"], "--onnx", out), "export", str(out))
+    refused(run_here("export", "--checkpoint", bad["ckpt_code"], "--onnx", out), "export", str(out))
     assert time.monotonic() - t0 < FAST_S
     assert not out.exists()

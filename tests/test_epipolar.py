@@ -108,7 +108,7 @@ def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path)
     import shutil
 
     import cv2
-    from conftest import refused, run_cli
+    from conftest import refused, run_cli, run_here
 
     ckpt = tiny_run / "checkpoints" / "last.pt"
     plain = tmp_path / "plain"
@@ -123,15 +123,15 @@ def test_cli_epipolar_needs_the_frames_intrinsics(tiny_run, tiny_data, tmp_path)
     small.mkdir()
     for p in sorted(plain.glob("*.png"))[:3]:
         cv2.imwrite(str(small / p.name), cv2.resize(cv2.imread(str(p)), (640, 200)))
-    proc = run_cli("predict", "--checkpoint", ckpt, "--images", small, "--out", tmp_path / "s.txt",
-                   "--geometry", "epipolar", "--no-progress")
+    proc = run_here("predict", "--checkpoint", ckpt, "--images", small, "--out", tmp_path / "s.txt",
+                    "--geometry", "epipolar", "--no-progress")
     assert "--calib" in refused(proc, "predict", str(small))
     assert not (tmp_path / "s.txt").exists()
-    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "u.txt",
-                   "--pairs-out", tmp_path / "p2.csv", "--no-progress")
+    proc = run_here("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "u.txt",
+                    "--pairs-out", tmp_path / "p2.csv", "--no-progress")
     assert "--geometry epipolar" in refused(proc, "predict")
-    proc = run_cli("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt",
-                   "--camera-height", "1.4", "--no-progress")
+    proc = run_here("predict", "--checkpoint", ckpt, "--images", plain, "--out", tmp_path / "x.txt",
+                    "--camera-height", "1.4", "--no-progress")
     assert "--scale ground" in refused(proc, "predict")
     from ramvo.pipeline import PredictOptions, run_predict
 

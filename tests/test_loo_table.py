@@ -121,17 +121,17 @@ def test_the_loo_preset_trains_a_fold_as_the_shell_harness_does(loo_root: Path, 
 
 
 def test_a_pretrained_recipe_needs_its_pretraining(tmp_path: Path):
-    from conftest import refused, run_cli
+    from conftest import refused, run_here
 
-    proc = run_cli("experiment", "--preset", "loo", "--recipe", "kitti-subset", "--data", tmp_path,
+    proc = run_here("experiment", "--preset", "loo", "--recipe", "kitti-subset", "--data", tmp_path,
                    "--out", tmp_path / "o")
     assert "--init-from" in refused(proc, "experiment")
 
 
 def test_the_table_only_call_refuses_training_flags_and_a_missing_folder(tmp_path: Path):
-    from conftest import refused, run_cli
+    from conftest import refused, run_here
 
-    proc = run_cli("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path, "--folds", "07")
+    proc = run_here("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path, "--folds", "07")
     assert "--recipe" in refused(proc, "experiment")
-    proc = run_cli("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path / "none")
+    proc = run_here("experiment", "--preset", "loo", "--data", tmp_path, "--out", tmp_path / "none")
     assert "no folder" in refused(proc, "experiment", str(tmp_path / "none"))
