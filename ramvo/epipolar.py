@@ -50,8 +50,11 @@ __all__ = ["EpipolarSettings", "EpipolarPrediction", "EpipolarOdometry", "SCALES
 SCALES = ("pair", "smooth", "ground")
 
 #: The tracking settings of the epipolar engine: the classical baseline's, with fewer corners
-#: (1,000 instead of 2,000: the rotation is as good on KITTI, tracking twice as fast).
-TRACKING = ClassicalSettings(max_corners=1000)
+#: (1,000 instead of 2,000: the rotation is as good on KITTI, tracking twice as fast) and an
+#: 11-pixel Lucas-Kanade window instead of 15 (the main tracks and the road's: rotation and road
+#: plane as good on the four shared drives, each tracking 0.5-0.6 of the CPU time;
+#: ``scripts/tracking_probe.py``, docs/runs/tracking-window).
+TRACKING = ClassicalSettings(max_corners=1000, lk_window=11)
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ from .fileio import check_distinct, check_output_path
 from .ground import CAMERA_HEIGHT, GroundSettings
 from .outputs import tum_stamps, write_glimpses, write_pairs, write_sigma
 from .predict import Odometry, Prediction, resolve_checkpoint
+from .prior import check_prior
 from .sources import FrameSource, frames_error, open_frames
 from .trajectory import save_trajectory
 
@@ -81,6 +82,9 @@ class PredictOptions:
     camera_height: float | None = None
     """Metres from the camera down to the road, for ``scale="ground"`` (default
     :data:`ramvo.ground.CAMERA_HEIGHT`, KITTI's 1.65)."""
+    prior: str = "none"
+    """The motion prior on RAM-VO's pairs (:data:`ramvo.prior.PRIORS`; ``"planar"``: roll and pitch
+    set to zero, for a camera on a car)."""
     glimpses_out: str | None = None
     sigma_out: str | None = None
     pairs_out: str | None = None
@@ -126,6 +130,7 @@ def _check_options(o: PredictOptions) -> None:
         raise PredictError(f"unknown geometry {o.geometry!r}; choose one of {', '.join(GEOMETRIES)}")
     if o.scale not in SCALES:
         raise PredictError(f"unknown scale {o.scale!r}; choose one of {', '.join(SCALES)}")
+    check_prior(o.prior)
     if o.scale != "pair" and o.geometry != "epipolar":
         raise PredictError(f"--scale {o.scale} sets the epipolar engine's step lengths; add --geometry epipolar")
     if o.camera_height is not None and o.scale != "ground":
@@ -207,6 +212,9 @@ def run_predict(o: PredictOptions) -> PredictSummary:
     if sig is not None and not vo.has_uncertainty:
         raise PredictError(f"--sigma-out: the model of {o.checkpoint} predicts no uncertainty "
                            "(train a config with uncertainty=true, e.g. espvo-small)")
+    vo.prior = o.prior
+    if o.prior != "none":
+        notes.append(f"motion prior {o.prior}: the roll and pitch of RAM-VO's pairs set to zero")
     engine: Any = vo
     if o.geometry == "epipolar":
         if camera is None:

@@ -62,6 +62,7 @@ from .geometry import integrate, vector_to_pose
 from .loading import LoadedModel, load_model
 from .model.inference import fused, has_uncertainty_head, infer_batch
 from .prefetch import prefetch
+from .prior import apply_prior, check_prior
 from .progress import progress_bar
 from .sources import iter_video, video_frame_count, video_rate  # noqa: F401 - re-exported (documented here)
 
@@ -140,7 +141,8 @@ class Odometry:
     ``model_camera`` and ``model_fps``: the camera and frame rate of the training data (None:
     KITTI 00's camera at 10 Hz, assumed). ``camera``: the camera of the frames to predict
     (None: they are only resized); setting the attribute takes effect at the next
-    :meth:`predict` or :meth:`reset`.
+    :meth:`predict` or :meth:`reset`. ``prior``: the motion prior on every predicted pair,
+    ``"none"`` or ``"planar"`` (roll and pitch set to zero: a camera on a car; :mod:`ramvo.prior`).
     """
 
     def __init__(
@@ -169,9 +171,19 @@ class Odometry:
         self.model_camera = model_camera or KITTI_CAMERA
         self.model_fps = float(model_fps or KITTI_RATE_HZ)
         self.camera = camera
+        self.prior = "none"
         #: frames decoded and preprocessed ahead of the model in a background thread (0: none)
         self.prefetch_depth = 16
         self.reset()
+
+    @property
+    def prior(self) -> str:
+        """The motion prior applied to every predicted pair (:data:`ramvo.prior.PRIORS`)."""
+        return self._prior
+
+    @prior.setter
+    def prior(self, value: str) -> None:
+        self._prior = check_prior(value)
 
     # ------------------------------------------------------------------ load
     @classmethod
@@ -264,6 +276,8 @@ class Odometry:
         out, log_var = infer_batch(self.model, torch.from_numpy(np.stack(pairs)).to(self.device))
         sigma = self.target_stats.std_from_log_var(log_var) if log_var is not None else None
         vec = self.target_stats.denormalize(out.pose.double().cpu().numpy())
+        if self.prior != "none":
+            vec = apply_prior(vec, self.prior)
         loc = out.locations.cpu().numpy() if getattr(out, "locations", None) is not None else None
         return vec, loc, sigma
 

@@ -23,8 +23,8 @@ pytestmark = [pytest.mark.slow,
 
 #: (ATE m, RPE m, RPE deg) of `ramvo predict --checkpoint kitti-subset --images .../07/image_0`
 LEARNED = (2.0180, 0.15745, 0.30163)
-EPIPOLAR = (2.1047, 0.15701, 0.06538)
-GROUND = (1.5099, 0.07194, 0.06538)  # ... --geometry epipolar --scale ground
+EPIPOLAR = (2.1043, 0.15701, 0.06544)
+GROUND = (1.4447, 0.06960, 0.06544)  # ... --geometry epipolar --scale ground
 
 
 def _figures(tmp_path, geometry: str, scale: str = "pair") -> tuple[float, float, float]:

@@ -41,10 +41,13 @@ def test_readout_sees_halved_gentle_yaw_and_a_kept_speed():
 @pytest.mark.slow
 def test_engine_rows_on_a_rendered_drive(tiny_run, tiny_data):
     ckpt = tiny_run / "checkpoints" / "last.pt"
-    rows = engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("learned", "epipolar", "classical-gt",
-                                                                       "constant"))
+    rows = engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("learned", "learned-planar", "epipolar",
+                                                                       "classical-gt", "constant"))
     by = {r["engine"]: r for r in rows}
-    assert set(by) == {"learned", "epipolar", "classical-gt", "constant"}
+    assert set(by) == {"learned", "learned-planar", "epipolar", "classical-gt", "constant"}
+    # the planar prior changes the rotations only: the same steps, another trajectory
+    assert by["learned-planar"]["scale_err"] == pytest.approx(by["learned"]["scale_err"], rel=1e-9)
+    assert by["learned-planar"]["rpe_rot"] != by["learned"]["rpe_rot"]
     assert by["classical-gt"]["scale_err"] == pytest.approx(0.0, abs=1e-6)
     assert by["epipolar"]["rpe_rot"] < by["learned"]["rpe_rot"]
     # the epipolar engine's steps are the learned model's: the same scale error

@@ -12,7 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
 #: The README's rows of "Metric VO on the drives left out": label start -> engine.
-ENGINE_LABELS = {
+ENGINE_LABELS = {  # the first label a row starts with names its engine
+    "RAM-VO alone, `--prior planar`": "learned-planar",
     "RAM-VO alone": "learned",
     "`--geometry epipolar` (RAM-VO's step a pair)": "epipolar",
     "`--geometry epipolar --scale smooth`": "epipolar-smooth",

@@ -48,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-height", type=float, default=None, metavar="M",
                    help="with --scale ground: metres from the camera down to the road (default 1.65, "
                         "KITTI's camera and the synthetic world's)")
+    p.add_argument("--prior", choices=["none", "planar"], default="none",
+                   help="motion prior on RAM-VO's pairs: none, or planar (each pair's roll and pitch set to "
+                        "zero: a camera on a car, whose roll and pitch do not accumulate)")
     p.add_argument("--pairs-out", default=None, metavar="FILE",
                    help="with --geometry epipolar: also write a CSV of each pair (geometry used, tracks, "
                         "inliers, step length)")
@@ -82,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     summary = run_predict(PredictOptions(
         checkpoint=args.checkpoint, out=args.out, images=args.images, video=args.video, calib=args.calib,
         fps=args.fps, format=args.format, geometry=args.geometry, scale=args.scale,
-        camera_height=args.camera_height,
+        camera_height=args.camera_height, prior=args.prior,
         glimpses_out=args.glimpses_out, sigma_out=args.sigma_out, pairs_out=args.pairs_out,
         batch_size=args.batch_size, rollouts=args.rollouts, seed=args.seed, engine=args.engine,
         device=args.device, progress=not args.no_progress, threads=args.threads,

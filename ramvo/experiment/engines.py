@@ -37,6 +37,7 @@ SLOW_FRACTION = 0.6
 #: The engines, in the table's order: name -> label.
 ENGINE_ROWS = {
     "learned": "RAM-VO alone",
+    "learned-planar": "RAM-VO alone, planar prior",
     "calibrated": "RAM-VO alone, calibrated on the other folds",
     "epipolar": "epipolar + RAM-VO scale (pair)",
     "epipolar-smooth": "epipolar + RAM-VO scale (smooth)",
@@ -121,8 +122,10 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
         camera = sequence_camera(seq)
         vo = Odometry.from_checkpoint(ckpt, camera=camera)
         for engine in engines:
-            if engine == "learned":
+            if engine in ("learned", "learned-planar"):
+                vo.prior = "planar" if engine == "learned-planar" else "none"
                 poses = vo.predict(frames).poses
+                vo.prior = "none"
             elif engine == "calibrated":
                 poses = Odometry.from_checkpoint(calibrated[drive], camera=camera).predict(frames).poses  # type: ignore[index]
             elif engine in baselines:
