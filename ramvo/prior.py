@@ -4,9 +4,10 @@ Between two frames 0.1 s apart a car's camera rolls and pitches back and forth a
 (the ground truth of KITTI 00, 02, 04-10, 21,290 pairs: means within 0.005 deg, standard
 deviations 0.15 and 0.18 deg a frame), while RAM-VO's reading of them on a drive it has not
 seen can carry a bias of a few hundredths of a degree a frame, which integrates into a
-trajectory that climbs or banks (0.05 deg a frame is 40 deg over 800 frames). The ``planar`` prior sets each predicted pair's roll and pitch to zero and keeps
-its yaw and translation: the error it adds is the true per-frame roll and pitch, which
-do not accumulate; the bias it removes does.
+trajectory that climbs or banks (0.05 deg a frame is 40 deg over 800 frames). The ``planar``
+prior sets each predicted pair's roll and pitch to zero and keeps its yaw and translation: the
+error it adds is the true per-frame roll and pitch, which do not accumulate; the bias it
+removes does.
 
 It is a prediction setting (``ramvo predict --prior planar``, ``Odometry.prior``), off by
 default; it suits a camera rigidly mounted on a car, not a hand-held camera or a drone.

@@ -7,8 +7,8 @@ RECIPE_DIR holds the folds of one recipe and seed (loo-00, loo-02, loo-05, loo-0
 `ramvo experiment --preset loo`). Each held-out drive XX is predicted with the fold's
 checkpoint (default last.pt: no epoch chosen by the held-out drive) by RAM-VO alone (also with
 the planar motion prior, ramvo.prior), the epipolar engine (RAM-VO's step lengths per pair,
-smoothed, and the road plane's), classical VO with ground-truth scale and constant motion (ramvo.experiment.engines); with --calibrate
-also RAM-VO alone calibrated on the other folds (ramvo.experiment.loo.calibrate_folds: each
+smoothed, and the road plane's), classical VO with ground-truth scale and constant motion
+(ramvo.experiment.engines); with --calibrate also RAM-VO alone calibrated on the other folds (ramvo.experiment.loo.calibrate_folds: each
 fold's output calibration fitted on the other three folds' held-out drives; written as
 loo-XX/checkpoints/calibrated.pt); with --deepvo also DeepVO-small, each drive by the fold
 of DEEPVO_DIR that did not train on it. Writes DIR/results.json and DIR/engines.md.

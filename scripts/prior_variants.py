@@ -20,9 +20,10 @@ from ramvo.experiment.engines import _figures
 from ramvo.fileio import write_json
 from ramvo.geometry import integrate, vector_to_pose
 from ramvo.predict import Odometry
+from ramvo.prior import PLANAR_ZEROED
 from ramvo.sources import sequence_camera
 
-VARIANTS = {"none": [], "roll+pitch": [0, 1], "pitch": [1], "roll": [0], "roll+pitch+y": [0, 1, 4]}
+VARIANTS = {"none": [], "roll+pitch": list(PLANAR_ZEROED), "pitch": [1], "roll": [0], "roll+pitch+y": [0, 1, 4]}
 KEYS = ("t_rel", "r_rel", "ate", "rpe_trans", "rpe_rot")
 
 

@@ -122,10 +122,9 @@ def engine_rows(folds: Mapping[str, str | Path], data: str | Path, train_drives:
         camera = sequence_camera(seq)
         vo = Odometry.from_checkpoint(ckpt, camera=camera)
         for engine in engines:
+            vo.prior = "planar" if engine == "learned-planar" else "none"  # every other engine: RAM-VO as trained
             if engine in ("learned", "learned-planar"):
-                vo.prior = "planar" if engine == "learned-planar" else "none"
                 poses = vo.predict(frames).poses
-                vo.prior = "none"
             elif engine == "calibrated":
                 poses = Odometry.from_checkpoint(calibrated[drive], camera=camera).predict(frames).poses  # type: ignore[index]
             elif engine in baselines:
