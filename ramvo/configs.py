@@ -77,6 +77,12 @@ class RamvoConfig:
     layout, learned by RL) moved by a state-dependent offset, mean = tanh(atanh(a_t) + f(h))."""
     rl: str = "reinforce"
     """Policy training: "none", "reinforce" (with a baseline) or "ppo" (clipped surrogate)."""
+    road_glimpse: bool = False
+    """The last glimpse looks at the road just ahead instead of where the policy or layout would
+    put it: the bottom centre of the frame, ``ramvo.model.ramvo.ROAD_POINT`` (its 128 px patch ends
+    at the frame's bottom edge), jittered by N(0, std_init^2) like the spread layout, and no
+    policy action. The road's image motion, seen from the camera's fixed height, is a metric cue
+    to the step length that does not depend on the scene around it."""
     std_init: float = 0.17
     """Initial std of the location policy, in location units ([-1, 1] spans the image)."""
     std_min: float = 0.01
@@ -246,6 +252,12 @@ class RamvoConfig:
             fail(f"skip_augment={self.skip_augment} is a probability: at most 1")
         if self.static_augment > 1:
             fail(f"static_augment={self.static_augment} is a probability: at most 1")
+        if self.road_glimpse and self.model != "ramvo":
+            fail("road_glimpse places a glimpse of model 'ramvo'; set road_glimpse=false")
+        if (self.road_glimpse and self.policy == "learned" and self.rl != "none"
+                and self.glimpses - (0 if self.first_location == "policy" else 1) < 2):
+            fail(f"with road_glimpse the last of {self.glimpses} glimpses is the road's: the policy places none; "
+                 "take more glimpses or set rl=none")
         if self.policy != "learned" and self.rl != "none":
             fail(f"policy {self.policy!r} has nothing to learn: set rl=none (or policy=learned)")
         if self.policy == "learned" and self.glimpses == 1 and self.first_location != "policy":
@@ -416,7 +428,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "identity": ("name", "model"),
     "model": ("hidden", "height", "width", "init", "uncertainty"),
     "glimpse": ("glimpses", "patch", "scales", "glimpse_norm"),
-    "policy": ("policy", "first_location", "anchored", "std_init", "std_min", "std_max"),
+    "policy": ("policy", "first_location", "anchored", "road_glimpse", "std_init", "std_min", "std_max"),
     "rl": ("rl", "rl_lr", "rl_start_epoch", "rollouts", "ppo_updates", "ppo_clip", "ppo_memory",
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",

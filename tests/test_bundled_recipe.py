@@ -8,6 +8,7 @@ import pytest
 import torch
 from conftest import refused, run_main
 
+from ramvo.configs import RamvoConfig
 from ramvo.experiment import bundled
 from ramvo.experiment.bundled import BUNDLED, train_bundled
 from ramvo.experiment.loo import recipe_config
@@ -21,7 +22,7 @@ def test_the_recipe_is_the_one_that_made_the_shipped_weights():
     stage 1 is the 14-epoch synth-gt."""
     state = torch.load(WEIGHTS, map_location="cpu", weights_only=True)
     assert state["split"] == f"loo-{BUNDLED.fold}"
-    assert recipe_config(BUNDLED.recipe, seed=BUNDLED.seed).to_dict() == state["config"]
+    assert recipe_config(BUNDLED.recipe, seed=BUNDLED.seed) == RamvoConfig.from_dict(state["config"])
     assert PRETRAININGS[BUNDLED.pretraining].epochs == 14
 
 

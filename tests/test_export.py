@@ -198,7 +198,9 @@ def test_cli_predict_with_the_onnx_engine(checkpoint: Path, tmp_path: Path):
 
 
 @pytest.mark.parametrize("extra", [["predict_rollouts=3", "predict_seed=4"],
-                                   ["first_location=policy", "anchored=true", "predict_rollouts=2"]])
+                                   ["first_location=policy", "anchored=true", "predict_rollouts=2"],
+                                   ["first_location=policy", "anchored=true", "predict_rollouts=2",
+                                    "road_glimpse=true"]])
 def test_onnx_runs_the_seeded_rollouts_of_prediction(extra: list[str]):
     """The exported graph averages the same seeded rollouts as ``infer``, to 1e-4."""
     cfg = get_config("ppo-256", ["height=64", "width=160", "hidden=16", "glimpses=3", *extra])

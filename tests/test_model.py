@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from ramvo.configs import get_config
-from ramvo.errors import ModelError
+from ramvo.errors import ConfigError, ModelError
 from ramvo.model.cost import data_fraction, macs_by_part, macs_per_pair, param_counts
 from ramvo.model.factory import build_model
 from ramvo.model.glimpse import GlimpseSensor, location_to_pixels, pixels_to_location
-from ramvo.model.ramvo import RamVO
+from ramvo.model.ramvo import ROAD_POINT, RamVO
 
 
 def small(name: str = "glimpses-4", *overrides: str):
@@ -187,6 +187,36 @@ def test_center_policy_always_looks_at_the_centre():
     cfg = small("center-1", "glimpses=3")
     out = RamVO(cfg)(torch.randn(2, 2, cfg.height, cfg.width))
     assert torch.equal(out.locations, torch.zeros(2, 3, 2))
+
+
+@pytest.mark.parametrize("name", ["anchored-256", "glimpses-4", "random-8", "spread-8"])
+def test_road_glimpse_is_the_last_and_no_policy_action(name):
+    base = small(name)
+    cfg = base.replace(road_glimpse=True)
+    pair = torch.randn(3, 2, cfg.height, cfg.width)
+    torch.manual_seed(0)
+    model = RamVO(cfg).eval()
+    out = model(pair, deterministic=True)
+    road = torch.tensor(ROAD_POINT)
+    assert torch.allclose(out.locations[:, -1], road.expand(3, 2))
+    assert not torch.allclose(out.locations[:, :-1], road.expand(3, cfg.glimpses - 1, 2))
+    plain = RamVO(base)(pair, deterministic=True)
+    assert out.actions.shape[1] == max(0, plain.actions.shape[1] - 1)  # the road is no action
+    assert out.log_probs.shape == out.actions.shape[:2]
+    model.train()
+    sampled = model(pair, generator=torch.Generator().manual_seed(1)).locations[:, -1]
+    jitter = (sampled - road).abs()
+    assert 0 < jitter.max() < 6 * cfg.std_init  # jittered like the spread layout in training
+    assert torch.allclose(model.infer(pair).locations[:, -1], sampled.new_tensor(ROAD_POINT).expand(3, 2),
+                          atol=6 * cfg.std_init)
+
+
+def test_road_glimpse_needs_a_policy_glimpse_to_learn():
+    with pytest.raises(ConfigError, match="road_glimpse"):
+        small("anchored-256", "glimpses=1", "road_glimpse=true")
+    with pytest.raises(ConfigError, match="road_glimpse"):
+        get_config("deepvo-small", ["road_glimpse=true"])
+    assert small("random-8", "glimpses=1", "road_glimpse=true").road_glimpse  # the road alone
 
 
 # ---- gradient isolation ------------------------------------------------------

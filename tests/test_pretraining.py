@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from conftest import KITTI_POSES, needs_poses, refused, run_history, run_main, tiny_overrides
 
+from ramvo.configs import RamvoConfig
 from ramvo.data.splits import SHARED_SUBSET
 from ramvo.experiment.pretraining import PRETRAININGS, pretraining_config
 
@@ -26,7 +27,8 @@ def test_the_bundled_pretraining_is_the_shell_scripts_config():
     assert (p.split, p.epochs) == ("train=04,06,09:val=10", 14)
     committed = json.loads((Path(__file__).resolve().parents[1] / "docs" / "runs" / "pretrain-synth"
                             / "config.json").read_text())
-    assert pretraining_config("synth-gt", ["budget_cpu_s=2400"]).to_dict() == committed
+    # the file predates later fields, whose defaults keep the old behaviour
+    assert pretraining_config("synth-gt", ["budget_cpu_s=2400"]) == RamvoConfig.from_dict(committed)
 
 
 @needs_poses
@@ -88,7 +90,7 @@ def test_the_bundled_pretraining_weights_are_synth_gt_after_14_epochs():
     from ramvo.predict import resolve_checkpoint
 
     state = load_checkpoint(resolve_checkpoint("synth-gt"))
-    assert state["config"] == pretraining_config("synth-gt").to_dict()
+    assert RamvoConfig.from_dict(state["config"]) == pretraining_config("synth-gt")
     assert (state["epoch"], state["step"]) == (14, 2590) and "opt_sup" not in state
     committed = [json.loads(line) for line in (Path(__file__).resolve().parents[1] / "docs" / "runs"
                                                / "pretrain-synth" / "history-e14.jsonl").read_text().splitlines()]

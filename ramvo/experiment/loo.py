@@ -75,6 +75,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("kitti-subset-wide", "anchored-256", ("step_loss=1", "static_augment=0.2"), pretrained=True,
            description="the bundled recipe's fine-tuning of the pretraining synth-gt-wide (08 as well: 2.4x "
            "the motion at equal updates)"),
+    Recipe("kitti-subset-road", "anchored-256", ("step_loss=1", "static_augment=0.2", "road_glimpse=true"),
+           pretrained=True, description="kitti-subset-wide with the last glimpse on the road just ahead, fine-tuning "
+           "the pretraining synth-gt-road"),
     Recipe("deepvo-small", "deepvo-small", ("hidden=256", "batch_size=16", "lr=3e-4", "flip_augment=true",
                                             "photometric_augment=0.1", "num_workers=0", "val_every=1"),
            description="the baseline in the same harness, from scratch"),

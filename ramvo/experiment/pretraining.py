@@ -57,6 +57,10 @@ PRETRAININGS: dict[str, Pretraining] = {p.name: p for p in (
                 "2,640 updates (2 % more than synth-gt), the policy trained from update 880 (synth-gt: 740). In 154 "
                 "frames of 08 (3.8 %, most in 13-62, where its ground truth drops 2 m) the camera is over 0.3 m "
                 "off its height above the synthetic road: unrealistic views, exact motion"),
+    Pretraining("synth-gt-road", ("04", "06", "08", "09"), ("10",), 6,
+                overrides=("step_loss=1", "rl_start_epoch=2", "road_glimpse=true"),
+                description="synth-gt-wide with the last of the 8 glimpses on the road just ahead (road_glimpse): "
+                "the same streets, updates and glimpses, 7 placed by the policy"),
 )}
 
 

@@ -7,7 +7,8 @@ z-scored) takes T glimpses:
     for t = 0 .. T-1:
         l_t ~ Locator(h_{t-1}, t)         Gaussian policy on the detached state, for t >= 1
                                           (and t = 0 with first_location="policy"); else the
-                                          first location (random, centre) or a fixed one
+                                          first location (random, centre) or a fixed one;
+                                          with road_glimpse the last looks at ROAD_POINT
         b_t = Baseliner(h_{t-1})          state value of each policy step
         g_t = Glimpse(pair, l_t)          what (3 scales) * where (l_t)
         h_t = Core(g_t, h_{t-1})          2 stacked LSTMs
@@ -55,6 +56,12 @@ SPREAD_BOX = (0.8, 0.55)
 1200 x 360 image (and the 128 px patch within about 16 px of it)."""
 
 
+ROAD_POINT = (0.0, 0.64)
+"""Where a road glimpse looks (``road_glimpse``), in location units: the bottom centre of the
+frame, the 128 px patch of a 360 px high frame ending at its bottom edge (the road 5-15 m
+ahead of a car-mounted camera)."""
+
+
 def spread_layout(glimpses: int) -> torch.Tensor:
     """``[T, 2]`` the spread layout: Halton points (bases 2, 3) 1..T scaled into :data:`SPREAD_BOX`.
 
@@ -92,6 +99,8 @@ class RamVO(VOModel):
         self.glimpse = GlimpseNetwork(cfg.patch, cfg.scales, norm=cfg.glimpse_norm)
         self.core = Core(self.glimpse.out_features, cfg.hidden)
         layout = spread_layout(cfg.glimpses)
+        if cfg.road_glimpse:  # the last point is the road's (its anchor is never read)
+            layout[-1] = torch.tensor(ROAD_POINT)
         self.locator = Locator(cfg.hidden, cfg.std_init, cfg.std_min, cfg.std_max,
                                anchors=layout if cfg.anchored else None)
         self.baseliner = Baseliner(cfg.hidden)
@@ -104,6 +113,8 @@ class RamVO(VOModel):
         """Whether the learned policy also places the first glimpse (from the empty state)."""
         self.first_action = 0 if self.policy_first else 1
         """Glimpse index of the first policy action."""
+        self.road_step = cfg.glimpses - 1 if cfg.road_glimpse else -1
+        """Glimpse index of the road glimpse (``road_glimpse``), else -1."""
         self._prediction_draws()
         if cfg.init == "he":
             self._he_init()
@@ -159,6 +170,8 @@ class RamVO(VOModel):
         cfg = self.cfg
         first = t == 0
         kind = cfg.first_location if first else cfg.policy
+        if self.road_step == t:
+            kind = "spread"  # the road point, the last of the layout
         if kind == "center":
             return like.new_zeros(rows, 2)
         if kind == "random":
@@ -210,7 +223,7 @@ class RamVO(VOModel):
         for t in range(cfg.glimpses):
             if steps and t > 0:
                 tops.append(h)
-            if learned and (t > 0 or self.policy_first):
+            if learned and (t > 0 or self.policy_first) and t != self.road_step:
                 s = h.detach()
                 mean, std = self.locator(s, t)  # [N, 2], [N, 2]
                 if noise is None:
