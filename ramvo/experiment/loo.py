@@ -78,6 +78,10 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("kitti-subset-road", "anchored-256", ("step_loss=1", "static_augment=0.2", "road_glimpse=true"),
            pretrained=True, description="kitti-subset-wide with the last glimpse on the road just ahead, fine-tuning "
            "the pretraining synth-gt-road"),
+    Recipe("kitti-subset-road-lr1e-4", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "lr=1e-4"), pretrained=True,
+           description="kitti-subset-road at a third of the learning rate (the pretraining alone reads two of the "
+           "three drives better than its fine-tuning)"),
     Recipe("deepvo-small", "deepvo-small", ("hidden=256", "batch_size=16", "lr=3e-4", "flip_augment=true",
                                             "photometric_augment=0.1", "num_workers=0", "val_every=1"),
            description="the baseline in the same harness, from scratch"),
