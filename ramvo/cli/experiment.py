@@ -26,7 +26,7 @@ PRESETS_HELP = {
     "loo": "a recipe (--recipe) left out one drive at a time on the shared KITTI subset (00, 02, 05, 07)",
     "bundled": "the bundled kitti-subset weights: the pretraining synth-gt (--poses), then the loo recipe kitti-subset's "
                "fold 07, seed 3; writes OUT/kitti-subset.pt",
-    "pretrain": "a synthetic pretraining (--recipe synth-gt or synth-gt-wide) on streets along real drives' "
+    "pretrain": "a synthetic pretraining (--recipe synth-gt, synth-gt-wide or synth-gt-road) on streets along real drives' "
                 "poses (--data: KITTI's poses/)",
 }
 
@@ -56,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "pretraining a pretrained recipe fine-tunes, --set budget_cpu_s=S a fold's budget "
                         "(default 360). With a table preset: how it is trained on the CPU (cpu-epochs, cpu-budget, "
                         "pretrained; ramvo.experiment.table_recipes). With --preset pretrain: the pretraining (synth-gt, the bundled "
-                        "weights'; synth-gt-wide)")
+                        "weights'; synth-gt-wide; synth-gt-road)")
     p.add_argument("--poses", default=None, metavar="DIR",
                    help="with --preset bundled or --recipe pretrained: the ground-truth poses of the pretraining's "
                         "drives 04, 06, 09, 10 (KITTI's poses/, e.g. ../shared/data/kitti-poses; bundled's default: "
