@@ -24,6 +24,7 @@ from ramvo.baselines.classical import ClassicalVO, estimate_motion, gt_step_leng
 from ramvo.data.kitti import read_sequence
 from ramvo.data.preprocess import to_gray
 from ramvo.epipolar import TRACKING
+from ramvo.experiment.engines import step_ratios
 from ramvo.fileio import write_json
 from ramvo.ground import ROAD_TRACKING, GroundScale, GroundSettings
 
@@ -40,9 +41,7 @@ def probe(data: Path, drive: str, corners: list[int]) -> list[dict]:
     for n in corners:
         ground = GroundScale(tracker, GroundSettings(tracking=replace(ROAD_TRACKING, max_corners=n)))
         steps = [ground.step(ground.estimate(a, b, m)) for a, b, m in zip(images, images[1:], motions)]
-        found = np.array([s is not None for s in steps])
-        moving = found & (truth > 0.05)
-        ratio = np.array([s if s is not None else np.nan for s in steps])[moving] / truth[moving]
+        found, ratio = step_ratios(steps, truth)
         err = np.abs(ratio - 1)
         rows.append({"drive": drive, "corners": n, "pairs": len(steps), "found": int(found.sum()),
                      "median_ratio": float(np.median(ratio)), "median_err": float(np.median(err)),

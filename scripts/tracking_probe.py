@@ -28,6 +28,7 @@ from ramvo.baselines.classical import ClassicalVO, estimate_motion, gt_step_leng
 from ramvo.data.kitti import read_sequence
 from ramvo.data.preprocess import to_gray
 from ramvo.epipolar import TRACKING
+from ramvo.experiment.engines import step_ratios
 from ramvo.fileio import write_json
 from ramvo.ground import GroundScale
 from ramvo.metrics import evaluate
@@ -54,9 +55,8 @@ def probe(data: Path, drive: str, windows: list[int]) -> list[dict]:
         start = time.process_time()
         steps = [ground.step(ground.estimate(a, b, m)) for a, b, m in zip(images, images[1:], motions)]
         road_ms = (time.process_time() - start) * 1000 / len(motions)
-        found = np.array([s is not None for s in steps])
-        moving = found & (truth > 0.05)
-        err = np.abs(np.array([s if s is not None else np.nan for s in steps])[moving] / truth[moving] - 1)
+        found, ratio = step_ratios(steps, truth)
+        err = np.abs(ratio - 1)
         rows.append({"drive": drive, "window": w, "pairs": len(steps), "t_rel": ev.kitti.t_rel,
                      "r_rel": ev.kitti.r_rel, "rpe_rot": ev.rpe.rot_rmse, "failures": result.failures,
                      "found": int(found.sum()), "median_err": float(np.median(err)),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ramvo.errors import ExperimentError
-from ramvo.experiment.engines import engine_rows, format_engines, motion_readout
+from ramvo.experiment.engines import engine_rows, format_engines, motion_readout, step_ratios
 from ramvo.geometry import integrate, pose_to_vector, relative_poses, vector_to_pose
 
 
@@ -39,6 +39,13 @@ def test_readout_sees_halved_gentle_yaw_and_a_kept_speed():
 
 
 @pytest.mark.slow
+def test_step_ratios_skip_missing_steps_and_pairs_that_hardly_move():
+    truth = np.array([1.0, 0.5, 0.01, 2.0, 0.8])
+    found, ratio = step_ratios([1.1, None, 0.02, 1.0, 0.8], truth)
+    assert found.tolist() == [True, False, True, True, True]
+    np.testing.assert_allclose(ratio, [1.1, 0.5, 1.0])  # the 1 cm pair does not count
+
+
 def test_engine_rows_on_a_rendered_drive(tiny_run, tiny_data):
     ckpt = tiny_run / "checkpoints" / "last.pt"
     rows = engine_rows({"02": ckpt}, tiny_data, {"02": ["00", "01"]}, ("learned", "learned-planar", "epipolar",

@@ -27,13 +27,15 @@ from ..metrics import evaluate
 from ..predict import Odometry
 from ..sources import sequence_camera
 
-__all__ = ["ENGINE_ROWS", "LEARNED_BASELINES", "DEFAULT_ENGINES", "YAW_BANDS_DEG", "motion_readout", "engine_rows", "summarise_engines",
+__all__ = ["ENGINE_ROWS", "LEARNED_BASELINES", "DEFAULT_ENGINES", "YAW_BANDS_DEG", "MOVING_M", "step_ratios", "motion_readout", "engine_rows", "summarise_engines",
            "format_engines", "format_seeds"]
 
 #: Bands of true yaw a frame (degrees) in which read/true yaw is reported.
 YAW_BANDS_DEG = ((0.0, 0.1), (0.1, 0.25), (0.25, 0.5), (0.5, 1.0), (1.0, float("inf")))
 #: A pair is "slow" when its true step is below this fraction of the drive's median step.
 SLOW_FRACTION = 0.6
+#: Step-length ratios are taken over the pairs whose true step is longer than this (metres).
+MOVING_M = 0.05
 #: The engines, in the table's order: name -> label.
 ENGINE_ROWS = {
     "learned": "RAM-VO alone",
@@ -52,10 +54,19 @@ LEARNED_BASELINES = ("deepvo-small",)
 DEFAULT_ENGINES = tuple(e for e in ENGINE_ROWS if e != "calibrated" and e not in LEARNED_BASELINES)
 
 
+def step_ratios(steps: Sequence[float | None], truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``found [N]``: the pairs with a predicted step (``None``: none, e.g. no road plane); and
+    predicted over true step in the pairs found that move over :data:`MOVING_M`."""
+    found = np.array([s is not None for s in steps])
+    moving = found & (truth > MOVING_M)
+    pred = np.array([np.nan if s is None else s for s in steps], dtype=np.float64)
+    return found, pred[moving] / truth[moving]
+
+
 def motion_readout(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
     """How ``pred [N, 4, 4]`` read the motion of ``gt [N, 4, 4]``, pair by pair.
 
-    ``scale_err``: median of ``|step_pred / step_true - 1|`` (pairs that move over 5 cm);
+    ``scale_err``: median of ``|step_pred / step_true - 1|`` (pairs that move over :data:`MOVING_M`);
     ``scale_iqr``: the interquartile range of ``step_pred / step_true``; ``yaw_<a>-<b>``: in
     the pairs whose true yaw is in ``[a, b)`` degrees, the mean read yaw in the true yaw's
     direction over the mean true yaw (1: read at its true size); ``slow_ratio``: mean read
@@ -67,7 +78,7 @@ def motion_readout(gt: np.ndarray, pred: np.ndarray) -> dict[str, float | None]:
     step_gt = np.linalg.norm(rel_gt[:, :3, 3], axis=1)
     step_pred = np.linalg.norm(rel_pred[:, :3, 3], axis=1)
     out: dict[str, float | None] = {}
-    moving = step_gt > 0.05
+    moving = step_gt > MOVING_M
     ratio = step_pred[moving] / step_gt[moving]
     out["scale_err"] = float(np.median(np.abs(ratio - 1.0))) if ratio.size else None
     out["scale_iqr"] = float(np.subtract(*np.percentile(ratio, [75, 25]))) if ratio.size else None
