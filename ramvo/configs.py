@@ -156,6 +156,10 @@ class RamvoConfig:
     static_augment: float = 0.0
     """Probability that a training pair is one frame shown twice, the target the identity (what a
     camera that does not move sees; asks the model to compare its two frames; 0 = off)."""
+    rehearse: float = 0.0
+    """Fraction of each training epoch's pairs drawn from rehearsal drives (``--rehearse DIR``:
+    the synthetic streets of a pretraining) instead of the training drives; the epoch keeps the
+    training drives' pair count (0 = off: a fine-tuning sees only its own drives)."""
     val_every: int = 5
     """Validate every this many epochs."""
     seed: int = 0
@@ -210,7 +214,7 @@ class RamvoConfig:
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
                     "photometric_augment", "budget_cpu_s", "step_loss", "skip_augment",
-                    "static_augment"):
+                    "static_augment", "rehearse"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -252,6 +256,9 @@ class RamvoConfig:
             fail(f"skip_augment={self.skip_augment} is a probability: at most 1")
         if self.static_augment > 1:
             fail(f"static_augment={self.static_augment} is a probability: at most 1")
+        if self.rehearse >= 1:
+            fail(f"rehearse={self.rehearse} is the fraction of an epoch drawn from the rehearsal drives: "
+                 "below 1 (the training drives keep the rest)")
         if self.road_glimpse and self.model != "ramvo":
             fail("road_glimpse places a glimpse of model 'ramvo'; set road_glimpse=false")
         if (self.road_glimpse and self.policy == "learned" and self.rl != "none"
@@ -433,7 +440,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
                  "step_loss", "val_every", "seed", "num_workers", "precision"),
-    "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment"),
+    "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment", "rehearse"),
     "prediction": ("predict_rollouts", "predict_seed"),
 }
 

@@ -63,7 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "DATA/poses)")
     p.add_argument("--streets", default=None, metavar="DIR",
                    help="with --preset pretrain or bundled: the folder of the rendered streets, shared by every "
-                        "pretraining (default OUT/streets)")
+                        "pretraining (default OUT/streets); with --preset loo and a rehearsing recipe: the streets "
+                        "it draws from")
     p.add_argument("--seed", type=int, default=None, metavar="S",
                    help="with --preset loo: train only seed S (into RECIPE-seedS; 0 into RECIPE), "
                         "e.g. to run seeds in parallel processes")
@@ -153,7 +154,8 @@ def _run_loo(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if args.recipe is None:  # the table of what OUT holds
-        if args.init_from or args.seed is not None or args.folds is not None or args.overrides or args.epochs:
+        if (args.init_from or args.seed is not None or args.folds is not None or args.overrides or args.epochs
+                or args.streets is not None):
             raise ExperimentError("--preset loo without --recipe only tables the folds in --out: "
                                   "give --recipe NAME to train (e.g. kitti-subset)")
         if not out.is_dir():
@@ -170,7 +172,8 @@ def _run_loo(args: argparse.Namespace) -> int:
     run_loo(args.recipe, Path(args.data), out, seeds, tuple(args.folds or SHARED_SUBSET),
             init_from=resolve_checkpoint(args.init_from[0]) if args.init_from else None,
             overrides=tuple(args.overrides), cache_dir=Path(args.cache) if args.cache else None,
-            progress=not args.no_progress, max_batches_per_epoch=args.max_batches, epochs=args.epochs or 1000)
+            progress=not args.no_progress, max_batches_per_epoch=args.max_batches, epochs=args.epochs or 1000,
+            streets=Path(args.streets) if args.streets else None)
     return _loo_report(out, args, recipe=args.recipe)
 
 

@@ -18,6 +18,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init-from", default=None, metavar="CKPT",
                    help="start from the weights of another checkpoint (fine-tuning), or of a bundled "
                         "model (kitti-subset)")
+    p.add_argument("--rehearse", default=None, metavar="DIR",
+                   help="a KITTI-layout folder of other drives (e.g. a pretraining's synthetic streets) that the "
+                        "config's rehearse share of every epoch is drawn from")
+    p.add_argument("--rehearse-drives", default=None, metavar="A,B",
+                   help="which drives of --rehearse (default: every one with ground-truth poses)")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"],
                    help="where to train (auto: a CUDA GPU when there is one)")
     p.add_argument("--cache", default=None, help="preprocessing cache folder "
@@ -40,6 +45,14 @@ def run(args: argparse.Namespace) -> int:
     # before importing torch, so that a typo fails at once: the config, the data folder, the run folder
     cfg = get_config(args.config, args.overrides)
     get_split(args.split, Path(args.data))
+    if args.rehearse_drives and not args.rehearse:
+        from ramvo.errors import TrainError
+
+        raise TrainError("--rehearse-drives names drives of --rehearse DIR: give the folder too")
+    if args.rehearse:
+        from ramvo.data.kitti import list_sequences
+
+        list_sequences(Path(args.rehearse))  # a missing folder fails here
     check_output_dir(Path(args.out), "run folder", create=False)
     if args.resume and args.init_from:
         from ramvo.errors import TrainError
@@ -64,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
         max_batches_per_epoch=args.max_batches,
         checkpoint_seconds=args.checkpoint_seconds,
         init_from=resolve_checkpoint(args.init_from) if args.init_from else None,
+        rehearse=Path(args.rehearse) if args.rehearse else None,
+        rehearse_drives=tuple(d.strip() for d in args.rehearse_drives.split(",") if d.strip())
+        if args.rehearse_drives else None,
     )
     res = train(cfg, opts)
     print(f"last checkpoint: {res.last_checkpoint}")

@@ -288,7 +288,7 @@ class PairDataset(Dataset):
 
 def stats_from_sequences(
     sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0, reverse: bool = False,
-    static: float = 0.0,
+    static: float = 0.0, weights: Sequence[float] | None = None,
 ) -> tuple[ImageStats, TargetStats]:
     """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
 
@@ -301,7 +301,9 @@ def stats_from_sequences(
     beside the identity's zeros weighted ``q``. Flips are left out: they only change the signs of
     the small lateral components, so the statistics hardly move. Frames are read one at a
     time (a 256-bin histogram is accumulated), so the caches are never loaded whole.
-    Every sequence needs poses.
+    ``weights``: one per sequence, the weight of each of its pairs and frames (the share of an
+    epoch a rehearsal drive is drawn with, :class:`~ramvo.train.trainer.Trainer`); None weighs
+    every pair alike. Every sequence needs poses.
     """
     if not sequences:
         raise DataError("statistics need at least one training sequence")
@@ -310,28 +312,32 @@ def stats_from_sequences(
     for name, value in (("skip", skip), ("static", static)):
         if not 0.0 <= value <= 1.0:
             raise DataError(f"{name} is a probability in [0, 1], got {value}")
-    hist = np.zeros(256, dtype=np.int64)
-    targets, weights = [], []
-    for seq in sequences:
+    scale = [1.0] * len(sequences) if weights is None else [float(x) for x in weights]
+    if len(scale) != len(sequences) or any(not (x >= 0) for x in scale) or not any(x > 0 for x in scale):
+        raise DataError(f"statistics need one weight >= 0 per sequence, not all 0 (got {list(scale)} "
+                        f"for {len(sequences)} sequences)")
+    hist = np.zeros(256, dtype=np.float64)
+    targets, pair_weights = [], []
+    for seq, k in zip(sequences, scale):
         if seq.poses is None:
             raise DataError(f"sequence {seq.name} has no ground-truth poses ({seq.source}); it cannot be a training sequence")
         for t in range(0, len(seq), stride):
-            hist += np.bincount(np.asarray(seq.frames[t]).ravel(), minlength=256)
+            hist += k * np.bincount(np.asarray(seq.frames[t]).ravel(), minlength=256)
         one = relative_targets(seq.poses)
         w = np.full(len(one), 1.0 - skip)
         w[-1:] = 1.0  # the last pair never skips (a one-frame sequence has none; PairDataset refuses it)
         targets.append(one)
-        weights.append(w)
+        pair_weights.append(k * w)
         if skip > 0 and len(seq) > 2:
             targets.append(skip_targets(seq.poses))
-            weights.append(np.full(len(seq) - 2, skip))
+            pair_weights.append(np.full(len(seq) - 2, k * skip))
     values = np.arange(256, dtype=np.float64)
     count = hist.sum()
     mean = float((hist * values).sum() / count)
     var = float((hist * (values - mean) ** 2).sum() / count)
     if var <= 0:
         raise DataError("the training frames are all one intensity; image statistics are undefined")
-    vectors, w = np.concatenate(targets), np.concatenate(weights)
+    vectors, w = np.concatenate(targets), np.concatenate(pair_weights)
     if reverse and len(vectors):  # each motion and its inverse, half the weight each
         vectors, w = np.concatenate([vectors, inverse_targets(vectors)]), np.concatenate([w, w]) / 2
     if static > 0:  # the identity's zeros, with its share of the total weight

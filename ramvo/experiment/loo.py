@@ -52,6 +52,9 @@ class Recipe:
     pretrained: bool = False
     """Whether the recipe starts from a pretraining checkpoint (``init_from`` of :func:`run_loo`)."""
     description: str = ""
+    rehearse: tuple[str, ...] = ()
+    """Drives of the rendered streets (``streets`` of :func:`run_loo`) its ``rehearse`` share of each
+    epoch is drawn from: those its pretraining trained on, never one of the shared subset."""
 
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
@@ -82,6 +85,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "lr=1e-4"), pretrained=True,
            description="kitti-subset-road at a third of the learning rate (the pretraining alone reads two of the "
            "three drives better than its fine-tuning)"),
+    Recipe("kitti-subset-road-rehearse", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5"), pretrained=True,
+           rehearse=("04", "06", "08", "09"),
+           description="kitti-subset-road with half of each epoch's pairs drawn from the streets synth-gt-road "
+           "trained on (04, 06, 08, 09), at the same pairs an epoch and budget"),
     Recipe("deepvo-small", "deepvo-small", ("hidden=256", "batch_size=16", "lr=3e-4", "flip_augment=true",
                                             "photometric_augment=0.1", "num_workers=0", "val_every=1"),
            description="the baseline in the same harness, from scratch"),
@@ -111,14 +119,24 @@ def fold_dir(out: Path, recipe: str, fold: str, seed: int | None = None) -> Path
 def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (None,),
             folds: Sequence[str] = SHARED_SUBSET, budget_cpu_s: float = BUDGET_CPU_S,
             init_from: Path | None = None, overrides: Sequence[str] = (), cache_dir: Path | None = None,
-            progress: bool = False, max_batches_per_epoch: int | None = None, epochs: int = 1000) -> list[Path]:
+            progress: bool = False, max_batches_per_epoch: int | None = None, epochs: int = 1000,
+            streets: Path | None = None) -> list[Path]:
     """Train ``recipe`` on every fold and seed (resuming what was interrupted, skipping what is
-    done); returns the fold folders."""
+    done); returns the fold folders. ``streets``: the rendered streets a rehearsing recipe draws
+    from (``--streets`` of ``--preset pretrain``)."""
     r = _recipe(recipe)
     if r.pretrained and init_from is None:
         raise ExperimentError(f"recipe {recipe!r} fine-tunes a pretraining: give its checkpoint "
                               "(--init-from CKPT: the checkpoints/last.pt of `ramvo experiment --preset pretrain "
                               "--recipe synth-gt`)")
+    if r.rehearse and streets is None:
+        raise ExperimentError(f"recipe {recipe!r} rehearses the streets {', '.join(r.rehearse)} of its pretraining: "
+                              "give their folder (--streets DIR, as given to --preset pretrain)")
+    if streets is not None and not r.rehearse:
+        raise ExperimentError(f"--streets: recipe {recipe!r} rehearses no streets; leave it out")
+    leak = sorted(set(r.rehearse) & set(SHARED_SUBSET))
+    if leak:  # a guard for new entries of RECIPES
+        raise ExperimentError(f"recipe {recipe!r} rehearses {', '.join(leak)}, drives of the shared subset")
     unknown = [f for f in folds if f not in SHARED_SUBSET]
     if unknown:
         raise ExperimentError(f"unknown fold {unknown[0]!r}; the folds are {', '.join(SHARED_SUBSET)}")
@@ -132,7 +150,9 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
                       TrainOptions(data=Path(data), split=f"loo-{fold}", out=d, epochs=epochs, resume=resume,
                                    init_from=None if resume or not r.pretrained else Path(init_from),  # type: ignore[arg-type]
                                    cache_dir=cache_dir, progress=progress,
-                                   max_batches_per_epoch=max_batches_per_epoch))
+                                   max_batches_per_epoch=max_batches_per_epoch,
+                                   rehearse=Path(streets) if r.rehearse else None,  # type: ignore[arg-type]
+                                   rehearse_drives=r.rehearse or None))
                 (d / "done").touch()
             done.append(d)
     return done

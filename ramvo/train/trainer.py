@@ -20,6 +20,11 @@ Run folder layout::
     RUN/tb/                    TensorBoard logs
     RUN/val/XX.txt             latest validation trajectories (KITTI format)
 
+Rehearsal (``rehearse`` of the config, ``TrainOptions.rehearse``): a fraction of every epoch's
+pairs comes from other drives (the synthetic streets a pretraining trained on) in place of the
+training drives' own, so a fine-tuning keeps what its pretraining saw; the epoch keeps the
+training drives' pair count, and the statistics are those of the mixture it draws.
+
 Resuming (``resume=True``) restores model, both optimizers, the PPO memory, the
 RNG states and the position inside the epoch; the data order of an epoch is a
 pure function of (seed, epoch), so a resumed run sees the same batches.
@@ -87,6 +92,8 @@ class TrainOptions:
     checkpoint_seconds: float = 120.0
     max_batches_per_epoch: int | None = None  # for smoke tests
     init_from: Path | None = None  # start from another checkpoint's weights (fine-tuning)
+    rehearse: Path | None = None  # a KITTI-layout root whose drives rehearsal draws from (config rehearse)
+    rehearse_drives: tuple[str, ...] | None = None  # which of them (None: every drive there with poses)
     on_epoch_end: Callable[[dict[str, Any]], None] | None = None
 
 
@@ -120,6 +127,23 @@ def epoch_order(n: int, seed: int, epoch: int) -> Tensor:
     """The permutation of sample indices for ``epoch``: a pure function of (seed, epoch)."""
     g = torch.Generator().manual_seed(int(seed) * 100_003 + int(epoch))
     return torch.randperm(n, generator=g)
+
+
+def rehearsal_order(own: int, rehearsal: int, fraction: float, seed: int, epoch: int) -> Tensor:
+    """The sample indices of an epoch of ``own`` pairs of which ``round(fraction * own)`` are drawn
+    from the ``rehearsal`` pairs (indices ``own`` .. ``own + rehearsal - 1``, each at most once
+    unless there are fewer of them) and the rest from the own pairs (indices below ``own``, each at
+    most once), shuffled together: a pure function of (seed, epoch)."""
+    if own < 1 or rehearsal < 1 or not 0.0 <= fraction < 1.0:
+        raise TrainError(f"a rehearsal epoch needs own and rehearsal pairs and a fraction in [0, 1) "
+                         f"(got {own}, {rehearsal}, {fraction})")
+    k = int(round(fraction * own))
+    g = torch.Generator().manual_seed((int(seed) * 100_003 + int(epoch)) ^ 0x5EEDCAFE)
+    mine = torch.randperm(own, generator=g)[: own - k]
+    laps = max(1, -(-k // rehearsal))
+    drawn = torch.cat([torch.randperm(rehearsal, generator=g) for _ in range(laps)])[:k] + own
+    merged = torch.cat([mine, drawn])
+    return merged[torch.randperm(len(merged), generator=g)]
 
 
 class Trainer:
@@ -203,21 +227,61 @@ class Trainer:
         for s in self.train_seqs:
             if s.poses is None:
                 raise TrainError(f"training sequence {s.name} has no ground-truth poses (poses/{s.name}.txt)")
+        self.rehearse_seqs = self._rehearsal(split, progress)
+        own = sum(len(s) - 1 for s in self.train_seqs)
+        self.own_pairs = own
+        weights = None
+        if self.rehearse_seqs:  # each pair weighted by the share of an epoch it is drawn with
+            other = sum(len(s) - 1 for s in self.rehearse_seqs)
+            f = self.cfg.rehearse
+            weights = [(1.0 - f) / max(own, 1)] * len(self.train_seqs) + [f / other] * len(self.rehearse_seqs)
         self.image_stats, self.target_stats = stats_from_sequences(
-            self.train_seqs, skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment,
-            static=self.cfg.static_augment,
+            [*self.train_seqs, *self.rehearse_seqs], skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment,
+            static=self.cfg.static_augment, weights=weights,
         )
         self.camera, self.fps = training_camera(self.train_seqs)
         self.train_set = PairDataset(
-            self.train_seqs, self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
+            [*self.train_seqs, *self.rehearse_seqs], self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
             reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
             skip=self.cfg.skip_augment, static=self.cfg.static_augment,
         )
         self.val_sets = {
             s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
         }
-        if len(self.train_set) == 0:
+        if own == 0:
             raise TrainError("the training split has no frame pairs")
+
+    def _rehearsal(self, split: Any, progress: bool) -> list[Any]:
+        """The cached rehearsal drives (none when the config rehearses nothing)."""
+        root, f = self.opt.rehearse, self.cfg.rehearse
+        if root is None:
+            if f > 0:
+                raise TrainError(f"config {self.cfg.name}: rehearse={f:g} draws that share of each epoch from "
+                                 "rehearsal drives: give them (--rehearse DIR, e.g. the streets of the pretraining "
+                                 "it fine-tunes) or set rehearse=0")
+            return []
+        if f <= 0:
+            raise TrainError(f"--rehearse {root}: config {self.cfg.name} draws none of an epoch from them "
+                             "(rehearse=0); set one (e.g. --set rehearse=0.5) or leave --rehearse out")
+        from ..data.kitti import list_sequences
+
+        available = list_sequences(root)
+        drives = list(self.opt.rehearse_drives) if self.opt.rehearse_drives is not None else [
+            n for n in available if (Path(root) / "poses" / f"{n}.txt").is_file()]
+        missing = [d for d in drives if d not in available]
+        if missing or not drives:
+            raise TrainError(f"--rehearse {root}: no drive {', '.join(missing)} there" if missing else
+                             f"--rehearse {root}: no drive with ground-truth poses (poses/XX.txt) there")
+        held = sorted(set(drives) & set([*split.val, *split.test]))
+        if held:
+            raise TrainError(f"--rehearse {root}: drive {', '.join(held)} is a validation or test drive of split "
+                             f"{split.name}: its motion would be trained on; leave it out (--rehearse-drives)")
+        seqs = [build_cache(root, n, cache_dir=self.opt.cache_dir, settings=self.settings, progress=progress)
+                for n in drives]
+        for s in seqs:
+            if s.poses is None:
+                raise TrainError(f"--rehearse {root}: drive {s.name} has no ground-truth poses (poses/{s.name}.txt)")
+        return seqs
 
     def _build(self) -> None:
         torch.manual_seed(self.cfg.seed)
@@ -317,6 +381,7 @@ class Trainer:
             "epoch_count": self._epoch_count,
             "epoch_cpu_seconds": self._epoch_cpu_seconds(),
             "split": self.opt.split,
+            "rehearse": [str(self.opt.rehearse), [s.name for s in self.rehearse_seqs]] if self.rehearse_seqs else None,
             "preprocess": self.settings.to_dict(),
             "camera": self.camera.to_dict() if self.camera is not None else None,
             "fps": self.fps,
@@ -340,7 +405,11 @@ class Trainer:
         return cfg.rl != "none" and cfg.policy == "learned" and cfg.glimpses > 1 and self.epoch >= cfg.rl_start_epoch
 
     def _batches(self) -> list[Tensor]:
-        order = epoch_order(len(self.train_set), self.cfg.seed, self.epoch)
+        if self.rehearse_seqs:
+            order = rehearsal_order(self.own_pairs, len(self.train_set) - self.own_pairs, self.cfg.rehearse,
+                                    self.cfg.seed, self.epoch)
+        else:
+            order = epoch_order(len(self.train_set), self.cfg.seed, self.epoch)
         mine = order[self.dist.rank :: self.dist.world_size]
         bs = self.cfg.batch_size
         batches = [mine[i : i + bs] for i in range(0, len(mine), bs)]
