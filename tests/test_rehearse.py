@@ -157,3 +157,20 @@ def test_a_rehearsing_recipe_needs_its_streets(tiny_run, tmp_path):
                     "--out", tmp_path / "loo", "--init-from", ckpt, "--streets", tmp_path)
     refused(proc, "experiment", "rehearses no streets")
     assert not (tmp_path / "loo").exists()
+
+
+def test_the_committed_rehearsal_runs_are_the_recipe():
+    """docs/runs/loo-rehearse trained what the recipe kitti-subset-road-rehearse trains (seed 0's config)."""
+    import json
+
+    from ramvo.configs import RamvoConfig
+    from ramvo.experiment.loo import RECIPES, recipe_config
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "runs" / "loo-rehearse"
+    committed = json.loads((path / "kitti-subset-road-rehearse-loo-07-config.json").read_text())
+    assert RamvoConfig.from_dict(committed) == recipe_config("kitti-subset-road-rehearse")
+    from ramvo.experiment.pretraining import PRETRAININGS
+
+    # the streets its pretraining trained on (not the one that validated it)
+    for name in ("kitti-subset-road-rehearse", "kitti-subset-road-rehearse-lr1e-4"):
+        assert RECIPES[name].rehearse == PRETRAININGS["synth-gt-road"].train
