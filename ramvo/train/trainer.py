@@ -52,6 +52,7 @@ from ..configs import RamvoConfig
 from ..data.cache import build_cache
 from ..data.camera import training_camera
 from ..data.dataset import PairDataset, stats_from_sequences
+from ..data.kitti import list_sequences
 from ..data.preprocess import ImageStats, PreprocessSettings
 from ..data.splits import get_split
 from ..data.targets import TargetStats, integrate_targets
@@ -263,8 +264,6 @@ class Trainer:
         if f <= 0:
             raise TrainError(f"--rehearse {root}: config {self.cfg.name} draws none of an epoch from them "
                              "(rehearse=0); set one (e.g. --set rehearse=0.5) or leave --rehearse out")
-        from ..data.kitti import list_sequences
-
         available = list_sequences(root)
         drives = list(self.opt.rehearse_drives) if self.opt.rehearse_drives is not None else [
             n for n in available if (Path(root) / "poses" / f"{n}.txt").is_file()]
