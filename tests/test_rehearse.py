@@ -128,7 +128,15 @@ def test_rehearsal_needs_its_drives_and_a_share(tiny_data, cache_dir, streets, t
     with pytest.raises(TrainError, match="no drive 99"):
         train(get_config("ppo-256", tiny_overrides(rehearse=0.5)),
               _opts(tiny_data, tmp_path / "c", cache_dir, rehearse=streets, rehearse_drives=("99",)))
-    assert not (tmp_path / "a").exists() and not (tmp_path / "c").exists()
+    bare = make_kitti(tmp_path / "bare", "30", n=4, size=(320, 96), poses=False)
+    with pytest.raises(TrainError, match=r"drive 30 has no ground-truth poses"):
+        train(get_config("ppo-256", tiny_overrides(rehearse=0.5)),
+              _opts(tiny_data, tmp_path / "d", cache_dir, rehearse=bare, rehearse_drives=("30",)))
+    with pytest.raises(TrainError, match=r"--rehearse-drives .*--rehearse DIR"):
+        train(get_config("ppo-256", tiny_overrides()), _opts(tiny_data, tmp_path / "e", cache_dir,
+                                                             rehearse_drives=("20",)))
+    for name in "acde":
+        assert not (tmp_path / name).exists()
 
 
 def test_a_held_out_drive_is_never_rehearsed(tiny_data, cache_dir, tmp_path):

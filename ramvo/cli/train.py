@@ -45,10 +45,6 @@ def run(args: argparse.Namespace) -> int:
     # before importing torch, so that a typo fails at once: the config, the data folder, the run folder
     cfg = get_config(args.config, args.overrides)
     get_split(args.split, Path(args.data))
-    if args.rehearse_drives and not args.rehearse:
-        from ramvo.errors import TrainError
-
-        raise TrainError("--rehearse-drives names drives of --rehearse DIR: give the folder too")
     if args.rehearse:
         from ramvo.data.kitti import list_sequences
 

@@ -57,6 +57,9 @@ class Recipe:
     epoch is drawn from: those its pretraining trained on, never one of the shared subset."""
 
 
+ROAD_STREETS = ("04", "06", "08", "09")
+"""The streets the pretraining synth-gt-road trained on, which its rehearsing recipes draw from."""
+
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("anchored", "anchored-256", description="anchored-256 from scratch"),
     Recipe("anchored-step1", "anchored-256", ("step_loss=1",), description="with deep supervision"),
@@ -87,12 +90,12 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            "three drives better than its fine-tuning)"),
     Recipe("kitti-subset-road-rehearse", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5"), pretrained=True,
-           rehearse=("04", "06", "08", "09"),
+           rehearse=ROAD_STREETS,
            description="kitti-subset-road with half of each epoch's pairs drawn from the streets synth-gt-road "
            "trained on (04, 06, 08, 09), at the same pairs an epoch and budget"),
     Recipe("kitti-subset-road-rehearse-lr1e-4", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4"), pretrained=True,
-           rehearse=("04", "06", "08", "09"),
+           rehearse=ROAD_STREETS,
            description="kitti-subset-road-rehearse at a third of the learning rate"),
     Recipe("deepvo-small", "deepvo-small", ("hidden=256", "batch_size=16", "lr=3e-4", "flip_augment=true",
                                             "photometric_augment=0.1", "num_workers=0", "val_every=1"),

@@ -199,6 +199,7 @@ class Trainer:
         if self.dist.is_main:
             # only checked here: the folder is created once the data and model are known good
             check_output_dir(self.run_dir, "run folder", create=False)
+        self._check_rehearsal()
         # a bad --init-from (unreadable, unsafe, newer format) fails before the data is prepared
         self._init_state = load_checkpoint(self.opt.init_from) if self.opt.init_from is not None else None
 
@@ -252,35 +253,42 @@ class Trainer:
         if own == 0:
             raise TrainError("the training split has no frame pairs")
 
-    def _rehearsal(self, split: Any, progress: bool) -> list[Any]:
-        """The cached rehearsal drives (none when the config rehearses nothing)."""
+    def _check_rehearsal(self) -> None:
+        """The rehearsal options agree with the config (checked before any data is read)."""
         root, f = self.opt.rehearse, self.cfg.rehearse
         if root is None:
+            if self.opt.rehearse_drives is not None:
+                raise TrainError("--rehearse-drives names drives of --rehearse DIR: give the folder too")
             if f > 0:
                 raise TrainError(f"config {self.cfg.name}: rehearse={f:g} draws that share of each epoch from "
                                  "rehearsal drives: give them (--rehearse DIR, e.g. the streets of the pretraining "
                                  "it fine-tunes) or set rehearse=0")
-            return []
-        if f <= 0:
+        elif f <= 0:
             raise TrainError(f"--rehearse {root}: config {self.cfg.name} draws none of an epoch from them "
                              "(rehearse=0); set one (e.g. --set rehearse=0.5) or leave --rehearse out")
+
+    def _rehearsal(self, split: Any, progress: bool) -> list[Any]:
+        """The cached rehearsal drives (none when the config rehearses nothing)."""
+        root = self.opt.rehearse
+        if root is None:
+            return []
         available = list_sequences(root)
-        drives = list(self.opt.rehearse_drives) if self.opt.rehearse_drives is not None else [
-            n for n in available if (Path(root) / "poses" / f"{n}.txt").is_file()]
+        has_poses = {n for n in available if (Path(root) / "poses" / f"{n}.txt").is_file()}
+        drives = list(self.opt.rehearse_drives) if self.opt.rehearse_drives is not None else sorted(has_poses)
         missing = [d for d in drives if d not in available]
         if missing or not drives:
             raise TrainError(f"--rehearse {root}: no drive {', '.join(missing)} there" if missing else
                              f"--rehearse {root}: no drive with ground-truth poses (poses/XX.txt) there")
+        unposed = [d for d in drives if d not in has_poses]
+        if unposed:  # before any frame is cached
+            raise TrainError(f"--rehearse {root}: drive {', '.join(unposed)} has no ground-truth poses "
+                             f"(poses/{unposed[0]}.txt)")
         held = sorted(set(drives) & set([*split.val, *split.test]))
         if held:
             raise TrainError(f"--rehearse {root}: drive {', '.join(held)} is a validation or test drive of split "
                              f"{split.name}: its motion would be trained on; leave it out (--rehearse-drives)")
-        seqs = [build_cache(root, n, cache_dir=self.opt.cache_dir, settings=self.settings, progress=progress)
+        return [build_cache(root, n, cache_dir=self.opt.cache_dir, settings=self.settings, progress=progress)
                 for n in drives]
-        for s in seqs:
-            if s.poses is None:
-                raise TrainError(f"--rehearse {root}: drive {s.name} has no ground-truth poses (poses/{s.name}.txt)")
-        return seqs
 
     def _build(self) -> None:
         torch.manual_seed(self.cfg.seed)
