@@ -40,6 +40,7 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
 
     def loo(recipe, data, out, seeds, folds, init_from, **kw):
         calls["loo"] = (recipe, data, out, tuple(seeds), tuple(folds), init_from)
+        calls["rehearse"] = kw.get("streets")
         fold = out / f"{recipe}-seed{seeds[0]}" / f"loo-{folds[0]}"
         (fold / "checkpoints").mkdir(parents=True)
         return [fold]
@@ -53,11 +54,17 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(bundled, "strip_checkpoint", strip)
     out = train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run")
     assert out == tmp_path / "run" / "kitti-subset.pt"
-    assert calls["pre"] == ("synth-gt", tmp_path / "poses", tmp_path / "run" / "pretrain", None)
+    assert calls["pre"] == ("synth-gt", tmp_path / "poses", tmp_path / "run" / "pretrain",
+                            tmp_path / "run" / "streets")
     assert calls["loo"] == ("kitti-subset", tmp_path / "kitti", tmp_path / "run" / "finetune", (3,), ("07",),
                             Pre.last_checkpoint)
     assert calls["strip"] == (tmp_path / "run" / "finetune" / "kitti-subset-seed3" / "loo-07" / "checkpoints"
                               / "best.pt", out)
+    assert calls["rehearse"] is None  # kitti-subset rehearses nothing
+    rehearsing = bundled.BundledRecipe(pretraining="synth-gt-road", recipe="kitti-subset-road-rehearse", seed=1)
+    train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run2", streets=tmp_path / "st",
+                  recipe=rehearsing)
+    assert calls["pre"][3] == calls["rehearse"] == tmp_path / "st"  # the streets pretrained on are rehearsed
 
 
 @pytest.mark.parametrize("extra, word", [(["--set", "lr=1"], "--set"), (["--seed", "1"], "--seed"),

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..checkpoint import strip_checkpoint
-from .loo import run_loo
+from .loo import RECIPES, run_loo
 from .pretraining import run_pretraining
 
 __all__ = ["BundledRecipe", "BUNDLED", "train_bundled"]
@@ -50,13 +50,15 @@ def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = Non
 
     ``data``: a KITTI root with sequences 00, 02, 05, 07; ``poses``: the folder of the pretraining
     drives' ground-truth poses (or a KITTI root holding it); ``streets``: the rendered streets'
-    folder (default ``OUT/streets``).
+    folder (default ``OUT/streets``), which stage 2 rehearses too where its recipe does.
     """
     out = Path(out)
+    streets = Path(streets) if streets else out / "streets"
     pre = run_pretraining(recipe.pretraining, Path(poses), out / "pretrain", streets=streets,
                           cache_dir=cache_dir, progress=progress, max_batches_per_epoch=max_batches_per_epoch,
                           poses_flag="--poses")
     fold, = run_loo(recipe.recipe, Path(data), out / "finetune", seeds=(recipe.seed,), folds=(recipe.fold,),
                     init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
-                    max_batches_per_epoch=max_batches_per_epoch)
+                    max_batches_per_epoch=max_batches_per_epoch,
+                    streets=streets if RECIPES[recipe.recipe].rehearse else None)
     return strip_checkpoint(fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt")
