@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -13,16 +14,20 @@ from ramvo.experiment import bundled
 from ramvo.experiment.bundled import BUNDLED, train_bundled
 from ramvo.experiment.loo import recipe_config
 from ramvo.experiment.pretraining import PRETRAININGS
+from ramvo.train.trainer import RUN_LENGTH_FIELDS
 
 WEIGHTS = Path(bundled.__file__).resolve().parents[1] / "weights" / f"{BUNDLED.name}.pt"
 
 
 def test_the_recipe_is_the_one_that_made_the_shipped_weights():
-    """The fine-tuning's config (seed included) and split equal what the shipped checkpoint stores;
-    stage 1 is the 14-epoch synth-gt."""
+    """The fine-tuning's config (seed included, how long it ran aside) and split equal what the
+    shipped checkpoint stores, its best epoch one of the preset's; stage 1 is the 14-epoch synth-gt."""
     state = torch.load(WEIGHTS, map_location="cpu", weights_only=True)
     assert state["split"] == f"loo-{BUNDLED.fold}"
-    assert recipe_config(BUNDLED.recipe, seed=BUNDLED.seed) == RamvoConfig.from_dict(state["config"])
+    cfg = recipe_config(BUNDLED.recipe, seed=BUNDLED.seed)
+    run_length = {field: getattr(cfg, field) for field in RUN_LENGTH_FIELDS}
+    assert cfg == replace(RamvoConfig.from_dict(state["config"]), **run_length)
+    assert 1 <= state["epoch"] <= BUNDLED.epochs
     assert PRETRAININGS[BUNDLED.pretraining].epochs == 14
 
 
@@ -41,6 +46,7 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     def loo(recipe, data, out, seeds, folds, init_from, **kw):
         calls["loo"] = (recipe, data, out, tuple(seeds), tuple(folds), init_from)
         calls["rehearse"] = kw.get("streets")
+        calls["length"] = (kw.get("budget_cpu_s"), kw.get("epochs"))
         fold = out / f"{recipe}-seed{seeds[0]}" / f"loo-{folds[0]}"
         (fold / "checkpoints").mkdir(parents=True)
         return [fold]
@@ -61,6 +67,7 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     assert calls["strip"] == (tmp_path / "run" / "finetune" / "kitti-subset-seed3" / "loo-07" / "checkpoints"
                               / "best.pt", out)
     assert calls["rehearse"] is None  # kitti-subset rehearses nothing
+    assert calls["length"] == (0.0, BUNDLED.epochs)  # the shipped fold's epochs, no CPU budget
     rehearsing = bundled.BundledRecipe(pretraining="synth-gt-road", recipe="kitti-subset-road-rehearse", seed=1)
     train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run2", streets=tmp_path / "st",
                   recipe=rehearsing)

@@ -35,6 +35,9 @@ class BundledRecipe:
     recipe: str = "kitti-subset"
     fold: str = "07"
     seed: int = 3
+    epochs: int = 5
+    """Stage 2's epochs, those the shipped fold trained within its budget of training CPU time: the
+    preset trains exactly these (no CPU budget), so it repeats the shipped weights' updates on any CPU."""
     name: str = "kitti-subset"
     """The bundled name, and the file stem of the weights written."""
 
@@ -59,6 +62,6 @@ def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = Non
                           poses_flag="--poses")
     fold, = run_loo(recipe.recipe, Path(data), out / "finetune", seeds=(recipe.seed,), folds=(recipe.fold,),
                     init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
-                    max_batches_per_epoch=max_batches_per_epoch,
+                    max_batches_per_epoch=max_batches_per_epoch, budget_cpu_s=0.0, epochs=recipe.epochs,
                     streets=streets if RECIPES[recipe.recipe].rehearse else None)
     return strip_checkpoint(fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt")
