@@ -177,6 +177,9 @@ def test_the_committed_rehearsal_runs_are_the_recipe():
     path = Path(__file__).resolve().parents[1] / "docs" / "runs" / "loo-rehearse"
     committed = json.loads((path / "kitti-subset-road-rehearse-loo-07-config.json").read_text())
     assert RamvoConfig.from_dict(committed) == recipe_config("kitti-subset-road-rehearse")
+    # the second pretraining run's folds: the lr 1e-4 recipe at the budget scaled to their CPU
+    committed = json.loads((path / "kitti-subset-road-rehearse-lr1e-4-pretrain2-loo-07-config.json").read_text())
+    assert RamvoConfig.from_dict(committed) == recipe_config("kitti-subset-road-rehearse-lr1e-4", budget_cpu_s=156)
     from ramvo.experiment.pretraining import PRETRAININGS
 
     # the streets its pretraining trained on (not the one that validated it)
