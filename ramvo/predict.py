@@ -69,10 +69,11 @@ from .sources import iter_video, video_frame_count, video_rate  # noqa: F401 - r
 log = logging.getLogger(__name__)
 
 #: Checkpoints shipped inside the package (``ramvo/weights/NAME.pt``).
-PRETRAINED = ("kitti-subset", "synth-gt")
-"""The bundled checkpoints: ``kitti-subset`` (fine-tuned on the shared KITTI subset) and
-``synth-gt`` (the synthetic pretraining it was fine-tuned from, no real image: for
-``--init-from``, e.g. to rerun the bundled recipe)."""
+PRETRAINED = ("kitti-subset", "synth-gt-road", "synth-gt")
+"""The bundled checkpoints: ``kitti-subset`` (fine-tuned on the shared KITTI subset),
+``synth-gt-road`` (the synthetic pretraining it was fine-tuned from, no real image: for
+``--init-from``, e.g. to rerun the bundled recipe) and ``synth-gt`` (the earlier pretraining
+that the paper tables' ``pretrained`` recipe and earlier bundled weights fine-tuned)."""
 
 
 def pair_batches(inputs: Iterable[np.ndarray], batch_size: int, count: list[int] | None = None,

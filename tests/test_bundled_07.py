@@ -22,9 +22,9 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not (SEQ / "image_0").is_dir(), reason="shared KITTI 07 frames not available")]
 
 #: (ATE m, RPE m, RPE deg) of `ramvo predict --checkpoint kitti-subset --images .../07/image_0`
-LEARNED = (2.0180, 0.15745, 0.30163)
-EPIPOLAR = (2.1043, 0.15701, 0.06544)
-GROUND = (1.4447, 0.06960, 0.06544)  # ... --geometry epipolar --scale ground
+LEARNED = (2.1302, 0.14361, 0.28393)
+EPIPOLAR = (2.3493, 0.14269, 0.04440)
+GROUND = (1.3948, 0.06675, 0.04440)  # ... --geometry epipolar --scale ground
 
 
 def _figures(tmp_path, geometry: str, scale: str = "pair") -> tuple[float, float, float]:

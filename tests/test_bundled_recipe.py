@@ -21,19 +21,19 @@ WEIGHTS = Path(bundled.__file__).resolve().parents[1] / "weights" / f"{BUNDLED.n
 
 def test_the_recipe_is_the_one_that_made_the_shipped_weights():
     """The fine-tuning's config (seed included, how long it ran aside) and split equal what the
-    shipped checkpoint stores, its best epoch one of the preset's; stage 1 is the 14-epoch synth-gt."""
+    shipped checkpoint stores, its best epoch one of the preset's; stage 1 is the 6-epoch synth-gt-road."""
     state = torch.load(WEIGHTS, map_location="cpu", weights_only=True)
     assert state["split"] == f"loo-{BUNDLED.fold}"
     cfg = recipe_config(BUNDLED.recipe, seed=BUNDLED.seed)
     run_length = {field: getattr(cfg, field) for field in RUN_LENGTH_FIELDS}
     assert cfg == replace(RamvoConfig.from_dict(state["config"]), **run_length)
     assert 1 <= state["epoch"] <= BUNDLED.epochs
-    assert PRETRAININGS[BUNDLED.pretraining].epochs == 14
+    assert (BUNDLED.pretraining, PRETRAININGS[BUNDLED.pretraining].epochs) == ("synth-gt-road", 6)
 
 
 def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    """Stage 2 fine-tunes stage 1's last weights on fold 07 with seed 3; its best checkpoint is
-    written, stripped, to OUT/kitti-subset.pt."""
+    """Stage 2 fine-tunes stage 1's last weights on fold 07 with seed 3, rehearsing stage 1's
+    streets; its best checkpoint is written, stripped, to OUT/kitti-subset.pt."""
     calls = {}
 
     class Pre:
@@ -60,18 +60,20 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(bundled, "strip_checkpoint", strip)
     out = train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run")
     assert out == tmp_path / "run" / "kitti-subset.pt"
-    assert calls["pre"] == ("synth-gt", tmp_path / "poses", tmp_path / "run" / "pretrain",
+    assert calls["pre"] == ("synth-gt-road", tmp_path / "poses", tmp_path / "run" / "pretrain",
                             tmp_path / "run" / "streets")
-    assert calls["loo"] == ("kitti-subset", tmp_path / "kitti", tmp_path / "run" / "finetune", (3,), ("07",),
+    recipe = "kitti-subset-road-rehearse-lr1e-4"
+    assert calls["loo"] == (recipe, tmp_path / "kitti", tmp_path / "run" / "finetune", (3,), ("07",),
                             Pre.last_checkpoint)
-    assert calls["strip"] == (tmp_path / "run" / "finetune" / "kitti-subset-seed3" / "loo-07" / "checkpoints"
+    assert calls["strip"] == (tmp_path / "run" / "finetune" / f"{recipe}-seed3" / "loo-07" / "checkpoints"
                               / "best.pt", out)
-    assert calls["rehearse"] is None  # kitti-subset rehearses nothing
-    assert calls["length"] == (0.0, BUNDLED.epochs)  # the shipped fold's epochs, no CPU budget
-    rehearsing = bundled.BundledRecipe(pretraining="synth-gt-road", recipe="kitti-subset-road-rehearse", seed=1)
-    train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run2", streets=tmp_path / "st",
-                  recipe=rehearsing)
-    assert calls["pre"][3] == calls["rehearse"] == tmp_path / "st"  # the streets pretrained on are rehearsed
+    assert calls["rehearse"] == tmp_path / "run" / "streets"  # the streets stage 1 rendered are rehearsed
+    assert calls["length"] == (0.0, 4)  # the shipped fold's epochs, no CPU budget
+    train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run2", streets=tmp_path / "st")
+    assert calls["pre"][3] == calls["rehearse"] == tmp_path / "st"
+    plain = bundled.BundledRecipe(pretraining="synth-gt", recipe="kitti-subset", seed=1, epochs=5)
+    train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run3", recipe=plain)
+    assert calls["rehearse"] is None and calls["length"] == (0.0, 5)  # kitti-subset rehearses nothing
 
 
 @pytest.mark.parametrize("extra, word", [(["--set", "lr=1"], "--set"), (["--seed", "1"], "--seed"),

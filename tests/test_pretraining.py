@@ -97,6 +97,20 @@ def test_the_bundled_pretraining_weights_are_synth_gt_after_14_epochs():
     assert [r["val_rpe_trans"] for r in state["history"]] == [r["val_rpe_trans"] for r in committed]
 
 
+def test_the_bundled_road_pretraining_weights_are_synth_gt_road_after_6_epochs():
+    """ramvo/weights/synth-gt-road.pt (stage 1 of the bundled weights) is the synth-gt-road preset's
+    second committed run: its config, 6 epochs of 440 updates, that history's validation figures."""
+    from ramvo.checkpoint import load_checkpoint
+    from ramvo.predict import resolve_checkpoint
+
+    state = load_checkpoint(resolve_checkpoint("synth-gt-road"))
+    assert RamvoConfig.from_dict(state["config"]) == pretraining_config("synth-gt-road", ["epochs=6"])
+    assert (state["epoch"], state["step"]) == (6, 6 * 440) and "opt_sup" not in state
+    committed = [json.loads(line) for line in (Path(__file__).resolve().parents[1] / "docs" / "runs"
+                                               / "pretrain-synth-road" / "history-2.jsonl").read_text().splitlines()]
+    assert [r["val_rpe_trans"] for r in state["history"]] == [r["val_rpe_trans"] for r in committed]
+
+
 def test_the_loo_preset_takes_one_seed_without_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     proc = run_main(capsys, "experiment", "--preset", "loo", "--recipe", "anchored", "--data", tmp_path, "--out",
                    tmp_path / "o", "--seed", 2, "--seeds", 3)

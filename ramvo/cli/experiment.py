@@ -24,8 +24,8 @@ PRESETS_HELP = {
     "baselines": "PPO 256 against DeepVO-small, classical VO, constant and zero motion",
     "budget": "8 learned, 8 random, 1 centred glimpses and DeepVO-small at equal training CPU time",
     "loo": "a recipe (--recipe) left out one drive at a time on the shared KITTI subset (00, 02, 05, 07)",
-    "bundled": "the bundled kitti-subset weights: the pretraining synth-gt (--poses), then the loo recipe kitti-subset's "
-               "fold 07, seed 3; writes OUT/kitti-subset.pt",
+    "bundled": "the bundled kitti-subset weights: the pretraining synth-gt-road (--poses), then the loo recipe "
+               "kitti-subset-road-rehearse-lr1e-4's fold 07, seed 3; writes OUT/kitti-subset.pt",
     "pretrain": "a synthetic pretraining (--recipe synth-gt, synth-gt-wide or synth-gt-road) on streets along real drives' "
                 "poses (--data: KITTI's poses/)",
 }
@@ -59,7 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "weights'; synth-gt-wide; synth-gt-road)")
     p.add_argument("--poses", default=None, metavar="DIR",
                    help="with --preset bundled or --recipe pretrained: the ground-truth poses of the pretraining's "
-                        "drives 04, 06, 09, 10 (KITTI's poses/, e.g. ../shared/data/kitti-poses; bundled's default: "
+                        "drives (bundled: 04, 06, 08, 09, 10; pretrained: 04, 06, 09, 10) (KITTI's poses/, e.g. "
+                        "../shared/data/kitti-poses; bundled's default: "
                         "DATA/poses)")
     p.add_argument("--streets", default=None, metavar="DIR",
                    help="with --preset pretrain or bundled: the folder of the rendered streets, shared by every "

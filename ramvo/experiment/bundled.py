@@ -2,10 +2,12 @@
 
 Two stages, each a preset of its own:
 
-1. the synthetic pretraining ``synth-gt`` (:mod:`~ramvo.experiment.pretraining`, 14 epochs on
-   the streets rendered along the real drives 04, 06, 09; 10 validates);
-2. fold 07 of the leave-one-out recipe ``kitti-subset`` (:mod:`~ramvo.experiment.loo`): train
-   00, 02, 05, validation 07, seed 3, 6 training CPU-minutes, fine-tuning stage 1's last weights.
+1. the synthetic pretraining ``synth-gt-road`` (:mod:`~ramvo.experiment.pretraining`, 6 epochs
+   on the streets rendered along the real drives 04, 06, 08, 09; 10 validates);
+2. fold 07 of the leave-one-out recipe ``kitti-subset-road-rehearse-lr1e-4``
+   (:mod:`~ramvo.experiment.loo`): train 00, 02, 05 with half of each epoch's pairs drawn from
+   stage 1's streets, validation 07, seed 3, 4 epochs (what 6 training CPU-minutes of the AVX2
+   reference CPU train), fine-tuning stage 1's last weights.
 
 Stage 2's best validation checkpoint (lowest RPE on 07, the validation drive: it chose the epoch,
 and seed 3 among seeds 0-4, see docs/bundled.md) is written, stripped to what prediction needs,
@@ -30,12 +32,12 @@ __all__ = ["BundledRecipe", "BUNDLED", "train_bundled"]
 class BundledRecipe:
     """The stages of the bundled weights (see the module docstring)."""
 
-    pretraining: str = "synth-gt"
+    pretraining: str = "synth-gt-road"
     """The stage-1 pretraining (:data:`~ramvo.experiment.pretraining.PRETRAININGS`), its own epochs."""
-    recipe: str = "kitti-subset"
+    recipe: str = "kitti-subset-road-rehearse-lr1e-4"
     fold: str = "07"
     seed: int = 3
-    epochs: int = 5
+    epochs: int = 4
     """Stage 2's epochs, those the shipped fold trained within its budget of training CPU time: the
     preset trains exactly these (no CPU budget), so it repeats the shipped weights' updates on any CPU."""
     name: str = "kitti-subset"
