@@ -183,5 +183,6 @@ def test_the_committed_rehearsal_runs_are_the_recipe():
     from ramvo.experiment.pretraining import PRETRAININGS
 
     # the streets its pretraining trained on (not the one that validated it)
-    for name in ("kitti-subset-road-rehearse", "kitti-subset-road-rehearse-lr1e-4"):
+    for name in ("kitti-subset-road-rehearse", "kitti-subset-road-rehearse-lr1e-4",
+                 "kitti-subset-road-rehearse75-lr1e-4"):
         assert RECIPES[name].rehearse == PRETRAININGS["synth-gt-road"].train
