@@ -97,3 +97,11 @@ def test_missing_pretraining_poses_name_the_flag_to_give(tmp_path: Path, capsys:
     proc = run_main(capsys, "experiment", "--preset", "bundled", "--data", tmp_path / "kitti", "--out", tmp_path / "o")
     assert "--poses" in refused(proc, "experiment", "04.txt", str(tmp_path / "kitti" / "poses"))
     assert not (tmp_path / "o").exists()
+
+
+def test_every_checkpoint_help_names_the_bundled_models():
+    from ramvo.cli import CHECKPOINT_HELP
+    from ramvo.predict import PRETRAINED, pretrained_path
+
+    assert all(name in CHECKPOINT_HELP for name in PRETRAINED)
+    assert all(pretrained_path(name).is_file() for name in PRETRAINED)

@@ -35,6 +35,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("ramvo.cli.export", "export a checkpoint to ONNX"),
 }
 
+CHECKPOINT_HELP = ("a .pt file from `ramvo train`, or a bundled model name (kitti-subset; synth-gt-road, its "
+                   "synthetic pretraining; synth-gt, an earlier pretraining)")
+"""The help of every ``--checkpoint``: the names of :data:`ramvo.predict.PRETRAINED`."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(

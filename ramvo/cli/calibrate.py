@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import argparse
 
+from ramvo.cli import CHECKPOINT_HELP
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
-                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset, synth-gt)")
+                   help=CHECKPOINT_HELP)
     p.add_argument("--data", required=True, help="dataset root in the KITTI odometry layout, with poses/")
     p.add_argument("--sequences", nargs="+", required=True, metavar="XX",
                    help="the drives to fit on (not drives the checkpoint trained on)")

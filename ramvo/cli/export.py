@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import argparse
 
+from ramvo.cli import CHECKPOINT_HELP
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True,
-                        help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset; "
-                             "synth-gt, its synthetic pretraining)")
+                        help=CHECKPOINT_HELP)
     parser.add_argument("--onnx", required=True, metavar="FILE", help="the ONNX file to write")
     parser.add_argument("--no-check", action="store_true",
                         help="skip comparing the exported graph with PyTorch (needs onnxruntime)")

@@ -15,6 +15,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ramvo.cli import CHECKPOINT_HELP
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="figure", metavar="FIGURE", required=True)
@@ -58,8 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _model_source(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
-                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset; "
-                        "synth-gt, its synthetic pretraining)")
+                   help=CHECKPOINT_HELP)
     p.add_argument("--images", required=True, help="folder of frames, or a KITTI sequence folder")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="where the model runs")
 

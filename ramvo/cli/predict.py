@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import argparse
 
+from ramvo.cli import CHECKPOINT_HELP
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", required=True,
-                   help="a .pt file from `ramvo train`, or a bundled model name (kitti-subset; "
-                        "synth-gt, its synthetic pretraining)")
+                   help=CHECKPOINT_HELP)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--images", help="folder of frames (png, jpg, webp), sorted by the number in the name, "
                                       "or a KITTI sequence folder (its image_0)")
