@@ -104,8 +104,9 @@ def test_the_bundled_road_pretraining_weights_are_synth_gt_road_after_6_epochs()
     from ramvo.predict import resolve_checkpoint
 
     state = load_checkpoint(resolve_checkpoint("synth-gt-road"))
-    assert RamvoConfig.from_dict(state["config"]) == pretraining_config("synth-gt-road", ["epochs=6"])
-    assert (state["epoch"], state["step"]) == (6, 6 * 440) and "opt_sup" not in state
+    epochs = PRETRAININGS["synth-gt-road"].epochs
+    assert RamvoConfig.from_dict(state["config"]) == pretraining_config("synth-gt-road", [f"epochs={epochs}"])
+    assert (state["epoch"], state["step"]) == (epochs, epochs * 440) and epochs == 6 and "opt_sup" not in state
     committed = [json.loads(line) for line in (Path(__file__).resolve().parents[1] / "docs" / "runs"
                                                / "pretrain-synth-road" / "history-2.jsonl").read_text().splitlines()]
     assert [r["val_rpe_trans"] for r in state["history"]] == [r["val_rpe_trans"] for r in committed]
