@@ -34,7 +34,8 @@ RL_ALGORITHMS = ("none", "reinforce", "ppo")
 INITS = ("he", "default")
 PRECISIONS = ("fp32", "bf16", "auto")
 UPPER_LIMITS = {"hidden": 65536, "glimpses": 1024, "patch": 1024, "height": 16384, "width": 16384,
-                "batch_size": 1 << 20, "rollouts": 1024, "predict_rollouts": 1024}
+                "batch_size": 1 << 20, "rollouts": 1024, "predict_rollouts": 1024,
+                "window": 4096}
 """The largest value of each size field (beyond them tensors would not fit any machine)."""
 
 
@@ -143,6 +144,17 @@ class RamvoConfig:
     core state after each glimpse but the last, averaged over those glimpses and added to the
     supervised loss as w times it (0 = the paper: the last state only). Prediction still reads
     the last state."""
+    window: int = 1
+    """Consecutive pairs of one drive a training batch is made of, in windows of this many (1 = the
+    paper: pairs drawn one by one). A window's pairs share their flip and reversal, so they are one
+    stretch of one drive, mirrored or not; ``batch_size`` must be a multiple of it."""
+    window_loss: float = 0.0
+    """Weight of the loss on each window's summed motion (needs ``window`` >= 2): the squared error of
+    the sum of its pairs' normalised poses, divided by ``window``, ``MSE(xyz) + k MSE(rpy)`` as per
+    pair. Errors independent from pair to pair cost the same as in the pair loss; an error that
+    persists along the window (a gentle curve read as straight, a slowing car read at its usual
+    speed) costs ``window`` times more, as it does in the accumulated heading and distance the
+    devkit measures (0 = off)."""
     flip_augment: bool = False
     """Augment training pairs with horizontal flips (pose mirrored accordingly)."""
     reverse_augment: bool = False
@@ -207,14 +219,14 @@ class RamvoConfig:
         if not self.name:
             fail("name must not be empty")
         positive = ("hidden", "glimpses", "patch", "height", "width", "epochs", "batch_size",
-                    "ppo_updates", "ppo_memory", "val_every", "rollouts")
+                    "ppo_updates", "ppo_memory", "val_every", "rollouts", "window")
         for key in positive:
             if getattr(self, key) < 1:
                 fail(f"{key}={getattr(self, key)} must be >= 1")
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
                     "photometric_augment", "budget_cpu_s", "step_loss", "skip_augment",
-                    "static_augment", "rehearse"):
+                    "static_augment", "rehearse", "window_loss"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -259,6 +271,12 @@ class RamvoConfig:
         if self.rehearse >= 1:
             fail(f"rehearse={self.rehearse} is the fraction of an epoch drawn from the rehearsal drives: "
                  "below 1 (the training drives keep the rest)")
+        if self.window > 1 and self.batch_size % self.window:
+            fail(f"batch_size={self.batch_size} must be a multiple of window={self.window} (a batch holds whole "
+                 "windows of consecutive pairs)")
+        if self.window_loss > 0 and self.window < 2:
+            fail(f"window_loss={self.window_loss:g} is a loss on windows of consecutive pairs: set window >= 2 "
+                 "(e.g. --set window=8) or window_loss=0")
         if self.road_glimpse and self.model != "ramvo":
             fail("road_glimpse places a glimpse of model 'ramvo'; set road_glimpse=false")
         if (self.road_glimpse and self.policy == "learned" and self.rl != "none"
@@ -439,7 +457,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "rl": ("rl", "rl_lr", "rl_start_epoch", "rollouts", "ppo_updates", "ppo_clip", "ppo_memory",
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
-                 "step_loss", "val_every", "seed", "num_workers", "precision"),
+                 "step_loss", "window", "window_loss", "val_every", "seed", "num_workers", "precision"),
     "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment", "rehearse"),
     "prediction": ("predict_rollouts", "predict_seed"),
 }

@@ -257,7 +257,8 @@ class PairDataset(Dataset):
         static = self.static > 0 and bool(torch.rand(()) < self.static)
         return flipped, reversed, photometric, skipped, static
 
-    def batch(self, indices: Sequence[int], out: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def batch(self, indices: Sequence[int], out: torch.Tensor | None = None,
+              window: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
         """Items ``indices`` stacked: ``(float32 [B, 2, H, W], float32 [B, 6])``.
 
         Equal to collating ``[self[i] for i in indices]`` (the same flips are
@@ -265,7 +266,13 @@ class PairDataset(Dataset):
         no per-item arrays and no collate copy. ``out``: a float32 CPU tensor of
         at least ``B`` pairs to reuse (a fresh 100 MB array costs more in page
         faults than filling it); the images returned are a view of it.
+        ``window``: the items come in windows of this many (``B`` a multiple of it)
+        whose items take the flip and reversal of the window's first item (every
+        item still draws all of its augmentation, so the random stream is the same);
+        photometric jitter, skips and static pairs stay per item.
         """
+        if window < 1 or len(indices) % window:
+            raise ValueError(f"a batch of {len(indices)} items does not hold whole windows of {window}")
         first = self.sequences[self.locate(indices[0])[0]].frames
         h, w = first.shape[1:3]
         shape = (len(indices), 2, h, w)
@@ -275,8 +282,13 @@ class PairDataset(Dataset):
         pairs = np.empty(shape, dtype=np.float32) if out is None else out[: shape[0]].numpy()
         scratch = np.empty((2, h, w), dtype=np.float32) if self.flip else None
         targets = np.empty((len(indices), 6), dtype=np.float32)
+        shared = (False, False)
         for b, index in enumerate(indices):
             aug = self._draw()
+            if b % window == 0:
+                shared = aug[:2]
+            else:
+                aug = (*shared, *aug[2:])
             seq = self.sequences[self.locate(index)[0]]
             if seq.frames.shape[1:3] != (h, w):
                 raise DataError(f"sequence {seq.name} is cached at {seq.frames.shape[2]}x{seq.frames.shape[1]}, "

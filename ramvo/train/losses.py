@@ -1,7 +1,9 @@
-"""The supervised losses: the paper's pose MSE, and ESP-VO's Gaussian negative
+"""The supervised losses: the paper's pose MSE, its sum over windows of consecutive pairs, and ESP-VO's Gaussian negative
 log-likelihood for a model with an uncertainty head."""
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import Tensor
@@ -20,6 +22,23 @@ def supervised_loss(pred: Tensor, target: Tensor, rot_weight: float) -> tuple[Te
     return trans + rot_weight * rot, trans, rot
 
 
+def window_loss(pred: Tensor, target: Tensor, window: int, rot_weight: float) -> Tensor:
+    """Per-window loss of the summed motion. ``[N W, 6], [N W, 6] -> [N]``.
+
+    Rows ``i W .. i W + W - 1`` are window ``i``'s consecutive pairs; its error is
+    ``e = sum_j (pred_j - target_j) / sqrt(W)``, scored like a pair's,
+    ``MSE(e_xyz) + k MSE(e_rpy)``: errors independent from pair to pair cost what they
+    cost per pair, an error that persists along the window ``W`` times more.
+    """
+    if pred.shape != target.shape or pred.dim() != 2 or pred.shape[1] != 6:
+        raise ModelError(f"window_loss needs two equal [N, 6] poses, got {list(pred.shape)} and {list(target.shape)}")
+    if window < 1 or pred.shape[0] % window:
+        raise ModelError(f"window_loss: {pred.shape[0]} rows are not whole windows of {window}")
+    e = (pred - target).reshape(-1, window, 6).sum(dim=1) / math.sqrt(window)
+    err = e ** 2
+    return err[:, 3:].mean(dim=1) + rot_weight * err[:, :3].mean(dim=1)
+
+
 def gaussian_nll(pred: torch.Tensor, log_var: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Per-sample Gaussian negative log-likelihood with a learned diagonal variance.
 
@@ -35,4 +54,4 @@ def gaussian_nll(pred: torch.Tensor, log_var: torch.Tensor, target: torch.Tensor
     return 0.5 * (torch.exp(-log_var) * err + log_var).sum(dim=-1)
 
 
-__all__ = ["supervised_loss", "gaussian_nll"]
+__all__ = ["supervised_loss", "window_loss", "gaussian_nll"]

@@ -10,7 +10,8 @@ both run the same code:
    instead (the logged ``loss`` stays the MSE);
    with K >= 2 each rollout's advantage is its reward minus the mean of the pair's other
    rollouts (leave-one-out), scaled to unit size;
-2. one backward of ``L.mean()`` plus, with REINFORCE switched on, the
+2. one backward of ``L.mean()`` plus, with ``window_loss``, that weight times the loss of each
+   window's summed motion (the batch is whole windows of consecutive pairs), plus, with REINFORCE switched on, the
    REINFORCE and baseline losses (the detached states and locations keep the
    graphs apart); gradient clipping of both parameter groups;
 3. the supervised Adam step, then the policy Adam step (REINFORCE) or the
@@ -32,7 +33,7 @@ from torch import Tensor
 from ..configs import RamvoConfig
 from ..device import training_precision
 from ..model.inference import has_uncertainty_head
-from .losses import gaussian_nll, supervised_loss
+from .losses import gaussian_nll, supervised_loss, window_loss
 from .ppo import PPOMemory, ppo_refine
 from .reinforce import leave_one_out, normalise, reinforce_losses, reward_from_loss
 
@@ -151,6 +152,7 @@ class HybridStep:
             out = TrainOutput(*(o.float() for o in self.forward(pair)))
         pose, log_probs, baselines, states, actions, stds, log_var, means, step_poses = out
         K = self.rollouts
+        pair_target = target
         if K > 1:
             target = target.repeat_interleave(K, dim=0)
         per_sample, l_trans, l_rot = supervised_loss(pose, target, cfg.rot_weight)
@@ -172,6 +174,11 @@ class HybridStep:
             loss_steps = step_sample.mean()
             total = total + cfg.step_loss * loss_steps
             logs["loss_steps"] = float(loss_steps.detach())
+        if cfg.window_loss > 0:  # the summed motion of each window (rollouts averaged per pair)
+            per_pair = pose.reshape(-1, K, 6).mean(dim=1) if K > 1 else pose
+            loss_window = window_loss(per_pair, pair_target, cfg.window, cfg.rot_weight).mean()
+            total = total + cfg.window_loss * loss_window
+            logs["loss_window"] = float(loss_window.detach())
         if rl_on and cfg.rl == "reinforce":
             adv = normalise(advantage) if advantage is not None else None
             rl = reinforce_losses(log_probs, baselines, reward, adv)

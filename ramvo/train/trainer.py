@@ -25,6 +25,11 @@ pairs comes from other drives (the synthetic streets a pretraining trained on) i
 training drives' own, so a fine-tuning keeps what its pretraining saw; the epoch keeps the
 training drives' pair count, and the statistics are those of the mixture it draws.
 
+Windows (``window`` of the config): an epoch's batches are made of windows of that many
+consecutive pairs of one drive, shuffled window by window (non-overlapping, from an offset drawn
+per drive and epoch), and a window's pairs share their flip and reversal, so ``window_loss`` can
+weigh the error of their summed motion (:class:`ramvo.train.step.HybridStep`).
+
 Resuming (``resume=True``) restores model, both optimizers, the PPO memory, the
 RNG states and the position inside the epoch; the data order of an epoch is a
 pure function of (seed, epoch), so a resumed run sees the same batches.
@@ -45,6 +50,7 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 import torch
 from torch import Tensor
+from torch.utils.data import Dataset
 
 from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from ..loading import load_weights
@@ -145,6 +151,22 @@ def rehearsal_order(own: int, rehearsal: int, fraction: float, seed: int, epoch:
     drawn = torch.cat([torch.randperm(rehearsal, generator=g) for _ in range(laps)])[:k] + own
     merged = torch.cat([mine, drawn])
     return merged[torch.randperm(len(merged), generator=g)]
+
+
+def window_starts(counts: list[int], window: int, seed: int, epoch: int) -> list[Tensor]:
+    """Per sequence of ``counts[k]`` pairs, the dataset-wide index of the first pair of each of its
+    windows of ``window`` consecutive pairs in ``epoch``: non-overlapping, from an offset drawn per
+    sequence and epoch (so the pairs a window boundary cuts change from epoch to epoch); a pure
+    function of (seed, epoch). A sequence shorter than a window has none."""
+    g = torch.Generator().manual_seed((int(seed) * 100_003 + int(epoch)) ^ 0x3A1D0)
+    out, base = [], 0
+    for c in counts:
+        room = c - window + 1  # the starts a window fits at
+        off = int(torch.randint(0, min(window, room), (1,), generator=g)) if room > 0 else 0
+        out.append(torch.arange(off, room, window, dtype=torch.long) + base if room > 0
+                   else torch.zeros(0, dtype=torch.long))
+        base += c
+    return out
 
 
 class Trainer:
@@ -411,7 +433,33 @@ class Trainer:
         cfg = self.cfg
         return cfg.rl != "none" and cfg.policy == "learned" and cfg.glimpses > 1 and self.epoch >= cfg.rl_start_epoch
 
+    def _window_batches(self) -> list[Tensor]:
+        """The epoch's batches of whole windows (``window`` of the config): own windows and, with
+        rehearsal, that share of rehearsal windows, shuffled window by window."""
+        W, cfg = self.cfg.window, self.cfg
+        starts = window_starts([len(s) - 1 for s in self.train_set.sequences], W, cfg.seed, self.epoch)
+        own = torch.cat(starts[: len(self.train_seqs)])
+        other = torch.cat(starts[len(self.train_seqs):]) if self.rehearse_seqs else own[:0]
+        if len(own) == 0:
+            raise TrainError(f"window={W} is longer than every training drive ({self.own_pairs} pairs in all); "
+                             "set a shorter --set window=...")
+        if self.rehearse_seqs and len(other) == 0:
+            raise TrainError(f"window={W} is longer than every rehearsal drive; set a shorter --set window=...")
+        if self.rehearse_seqs:
+            order = rehearsal_order(len(own), len(other), cfg.rehearse, cfg.seed, self.epoch)
+        else:
+            order = epoch_order(len(own), cfg.seed, self.epoch)
+        first = torch.cat([own, other])[order[self.dist.rank :: self.dist.world_size]]
+        per_batch = cfg.batch_size // W
+        pairs = (first[:, None] + torch.arange(W)).reshape(-1, W)
+        batches = [pairs[i : i + per_batch].reshape(-1) for i in range(0, len(pairs), per_batch)]
+        if self.opt.max_batches_per_epoch is not None:
+            batches = batches[: self.opt.max_batches_per_epoch]
+        return batches
+
     def _batches(self) -> list[Tensor]:
+        if self.cfg.window > 1:
+            return self._window_batches()
         if self.rehearse_seqs:
             order = rehearsal_order(self.own_pairs, len(self.train_set) - self.own_pairs, self.cfg.rehearse,
                                     self.cfg.seed, self.epoch)
@@ -430,6 +478,14 @@ class Trainer:
         workers = 0 if self.opt.deterministic else self.cfg.num_workers
         if workers == 0:
             return self._in_process(batches)
+        if self.cfg.window > 1:  # whole batches read in the workers, so a window shares its flip
+            return DataLoader(
+                _WindowBatches(self.train_set, batches, self.cfg.window),
+                batch_size=None,
+                num_workers=workers,
+                generator=torch.Generator().manual_seed(self.cfg.seed + self.epoch),
+                persistent_workers=False,
+            )
         return DataLoader(
             self.train_set,
             batch_sampler=[b.tolist() for b in batches],
@@ -447,10 +503,10 @@ class Trainer:
         buffer: Tensor | None = None
         for b in batches:
             if buffer is None:
-                pair, target = self.train_set.batch(b.tolist())
+                pair, target = self.train_set.batch(b.tolist(), window=self.cfg.window)
                 buffer = pair
             else:
-                pair, target = self.train_set.batch(b.tolist(), out=buffer)
+                pair, target = self.train_set.batch(b.tolist(), out=buffer, window=self.cfg.window)
             yield pair, target
 
     def train_step(self, pair: Tensor, target: Tensor) -> dict[str, float]:
@@ -698,6 +754,20 @@ class Trainer:
                 parts.append(f"{k} {record[k]:.3f}")
         parts.append(f"{record['seconds']:.0f}s")
         log.info(" | ".join(parts))
+
+
+class _WindowBatches(Dataset):
+    """Batch ``i`` of an epoch's window batches as one item (the data loader's workers read whole
+    batches, so the pairs of a window share their augmentation as in the trainer's own process)."""
+
+    def __init__(self, dataset: PairDataset, batches: list[Tensor], window: int) -> None:
+        self.dataset, self.batches, self.window = dataset, [b.tolist() for b in batches], window
+
+    def __len__(self) -> int:
+        return len(self.batches)
+
+    def __getitem__(self, i: int) -> tuple[Tensor, Tensor]:
+        return self.dataset.batch(self.batches[i], window=self.window)
 
 
 def train(config: RamvoConfig, options: TrainOptions) -> TrainResult:
