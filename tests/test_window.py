@@ -121,3 +121,20 @@ def test_window_settings_are_checked(tiny_data, cache_dir, tmp_path):
     trainer._load_data()
     with pytest.raises(TrainError, match="window=16 is longer than every training drive"):
         trainer._batches()
+
+
+def test_the_committed_window_runs_are_the_recipe():
+    import json
+    from pathlib import Path
+
+    from ramvo.configs import RamvoConfig
+    from ramvo.experiment.loo import RECIPES, recipe_config
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "runs" / "loo-window"
+    name = "kitti-subset-road-rehearse-lr1e-4-window4"
+    committed = json.loads((path / f"{name}-loo-07-config.json").read_text())
+    cfg = recipe_config(name, budget_cpu_s=0, epochs=4)
+    assert RamvoConfig.from_dict(committed) == cfg and (cfg.window, cfg.window_loss) == (4, 1.0)
+    base = recipe_config("kitti-subset-road-rehearse-lr1e-4")
+    assert cfg.replace(window=1, window_loss=0.0) == base.replace(epochs=4, budget_cpu_s=0.0)
+    assert RECIPES[name].rehearse == RECIPES["kitti-subset-road-rehearse-lr1e-4"].rehearse
