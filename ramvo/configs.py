@@ -144,6 +144,11 @@ class RamvoConfig:
     core state after each glimpse but the last, averaged over those glimpses and added to the
     supervised loss as w times it (0 = the paper: the last state only). Prediction still reads
     the last state."""
+    ema: float = 0.0
+    """Decay of an exponential moving average of the weights, updated after every update (0 = off,
+    the paper). With it, validation, the checkpoints' ``model`` and every prediction from them use
+    the average; the weights being trained are kept beside it for resuming. 0.99 averages over
+    about the last 100 updates."""
     window: int = 1
     """Consecutive pairs of one drive a training batch is made of, in windows of this many (1 = the
     paper: pairs drawn one by one). A window's pairs share their flip and reversal, so they are one
@@ -226,7 +231,7 @@ class RamvoConfig:
         for key in ("rl_start_epoch", "seed", "num_workers", "grad_clip", "rot_weight",
                     "entropy_coef", "predict_rollouts", "predict_seed", "weight_decay",
                     "photometric_augment", "budget_cpu_s", "step_loss", "skip_augment",
-                    "static_augment", "rehearse", "window_loss"):
+                    "static_augment", "rehearse", "window_loss", "ema"):
             if getattr(self, key) < 0:
                 fail(f"{key}={getattr(self, key)} must be >= 0")
         for key in ("lr", "rl_lr"):
@@ -271,6 +276,8 @@ class RamvoConfig:
         if self.rehearse >= 1:
             fail(f"rehearse={self.rehearse} is the fraction of an epoch drawn from the rehearsal drives: "
                  "below 1 (the training drives keep the rest)")
+        if self.ema >= 1:
+            fail(f"ema={self.ema:g} is the decay of a moving average of the weights: below 1 (e.g. 0.99), 0 = off")
         if self.window > 1 and self.batch_size % self.window:
             fail(f"batch_size={self.batch_size} must be a multiple of window={self.window} (a batch holds whole "
                  "windows of consecutive pairs)")
@@ -457,7 +464,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "rl": ("rl", "rl_lr", "rl_start_epoch", "rollouts", "ppo_updates", "ppo_clip", "ppo_memory",
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
-                 "step_loss", "window", "window_loss", "val_every", "seed", "num_workers", "precision"),
+                 "step_loss", "window", "window_loss", "ema", "val_every", "seed", "num_workers", "precision"),
     "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment", "rehearse"),
     "prediction": ("predict_rollouts", "predict_seed"),
 }

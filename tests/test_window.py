@@ -138,3 +138,31 @@ def test_the_committed_window_runs_are_the_recipe():
     base = recipe_config("kitti-subset-road-rehearse-lr1e-4")
     assert cfg.replace(window=1, window_loss=0.0) == base.replace(epochs=4, budget_cpu_s=0.0)
     assert RECIPES[name].rehearse == RECIPES["kitti-subset-road-rehearse-lr1e-4"].rehearse
+
+
+@pytest.mark.filterwarnings("ignore:.*the policy is never trained")
+def test_a_moving_average_run_validates_and_saves_the_average_and_resumes_exactly(tiny_data, cache_dir, tmp_path):
+    from ramvo.checkpoint import load_checkpoint, strip_checkpoint
+
+    cfg = get_config("ppo-256", [*tiny_overrides(batch_size=4), "ema=0.9", "rl_start_epoch=1", "epochs=2"])
+
+    def opts(out, **kw):
+        return TrainOptions(data=tiny_data, split="synthetic", out=out, cache_dir=cache_dir, progress=False,
+                            device="cpu", deterministic=True, **kw)
+
+    full = train(cfg, opts(tmp_path / "full", epochs=2))
+    state = load_checkpoint(full.last_checkpoint)
+    avg, trained = state["model"], state["train_model"]
+    assert avg.keys() == trained.keys() and state["ema_count"] == state["step"]
+    assert any(not torch.equal(avg[k], trained[k]) for k in avg)
+    train(cfg, opts(tmp_path / "part", epochs=1))
+    resumed = train(cfg, opts(tmp_path / "part", epochs=2, resume=True))
+    again = load_checkpoint(resumed.last_checkpoint)
+    for key in ("model", "train_model"):
+        assert all(torch.equal(state[key][k], again[key][k]) for k in state[key]), key
+    assert [h["val_ate"] for h in full.history] == [h["val_ate"] for h in resumed.history]
+    # what predicts is the average; the stripped file has no training weights
+    small = load_checkpoint(strip_checkpoint(full.last_checkpoint, tmp_path / "small.pt"))
+    assert "train_model" not in small and all(torch.equal(small["model"][k], avg[k]) for k in avg)
+    with pytest.raises(ConfigError, match="below 1"):
+        get_config("ppo-256", [*tiny_overrides(), "ema=1"])

@@ -30,6 +30,11 @@ consecutive pairs of one drive, shuffled window by window (non-overlapping, from
 per drive and epoch), and a window's pairs share their flip and reversal, so ``window_loss`` can
 weigh the error of their summed motion (:class:`ramvo.train.step.HybridStep`).
 
+Moving average (``ema`` of the config): after every update an exponential moving average of the
+weights is updated (:class:`torch.optim.swa_utils.AveragedModel`); validation and the checkpoints'
+``model`` are the average, and the checkpoints keep the weights being trained as ``train_model``
+(dropped by :func:`ramvo.checkpoint.strip_checkpoint`).
+
 Resuming (``resume=True``) restores model, both optimizers, the PPO memory, the
 RNG states and the position inside the epoch; the data order of an epoch is a
 pure function of (seed, epoch), so a resumed run sees the same batches.
@@ -50,6 +55,7 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 import torch
 from torch import Tensor
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torch.utils.data import Dataset
 
 from ..checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -336,6 +342,14 @@ class Trainer:
             guard=self._non_finite_guard,
         )
         self.opt_sup, self.opt_rl, self.memory = self.update.opt_sup, self.update.opt_rl, self.update.memory
+        self.ema: AveragedModel | None = None
+        if self.cfg.ema > 0:  # the weights validated, saved as the checkpoints' model and predicted with
+            self.ema = AveragedModel(self.model, multi_avg_fn=get_ema_multi_avg_fn(self.cfg.ema), use_buffers=True)
+
+    @property
+    def eval_model(self) -> torch.nn.Module:
+        """The model validation and the checkpoints' ``model`` use: the moving average with ``ema``."""
+        return self.ema.module if self.ema is not None else self.model
 
     def _restore(self) -> None:
         state = load_checkpoint(self.ckpt_dir / "last.pt", map_location=str(self.device))
@@ -358,7 +372,15 @@ class Trainer:
                 f"{', '.join(diff)}); resume with the same --config/--set or use another --out"
             )
         self._keep_statistics(state)
-        load_weights(self.model, state["model"], f"--resume {self.ckpt_dir / 'last.pt'}", TrainError)
+        where = f"--resume {self.ckpt_dir / 'last.pt'}"
+        if self.ema is not None:
+            if "train_model" not in state:
+                raise TrainError(f"{where}: the checkpoint has no trained weights beside its average; use another --out")
+            load_weights(self.model, state["train_model"], where, TrainError)
+            load_weights(self.ema.module, state["model"], where, TrainError)
+            self.ema.n_averaged.fill_(int(state.get("ema_count", 0)))
+        else:
+            load_weights(self.model, state["model"], where, TrainError)
         self.opt_sup.load_state_dict(state["opt_sup"])
         if self.opt_rl is not None and state.get("opt_rl") is not None:
             self.opt_rl.load_state_dict(state["opt_rl"])
@@ -392,9 +414,13 @@ class Trainer:
 
     # ------------------------------------------------------------ checkpoints
     def state(self, rng: dict[str, Any] | None = None) -> dict[str, Any]:
+        extra: dict[str, Any] = {}
+        if self.ema is not None:
+            extra = {"train_model": self.model.state_dict(), "ema_count": int(self.ema.n_averaged)}
         return {
+            **extra,
             "config": self.cfg.to_dict(),
-            "model": self.model.state_dict(),
+            "model": self.eval_model.state_dict(),
             "opt_sup": self.opt_sup.state_dict(),
             "opt_rl": self.opt_rl.state_dict() if self.opt_rl is not None else None,
             "ppo_memory": self.memory.state_dict(),
@@ -514,6 +540,8 @@ class Trainer:
         pair = pair.to(self.device, non_blocking=True)
         target = target.to(self.device, non_blocking=True)
         logs = self.update(pair, target, self.rl_active())
+        if self.ema is not None:
+            self.ema.update_parameters(self.model)
         self.step += 1
         return logs
 
@@ -593,11 +621,12 @@ class Trainer:
     # ------------------------------------------------------------- validation
     @torch.no_grad()
     def validate(self) -> dict[str, Any]:
-        self.model.eval()
+        model = self.eval_model
+        model.eval()
         per_seq: dict[str, Any] = {}
         (self.run_dir / "val").mkdir(exist_ok=True)
         for name, ds in self.val_sets.items():
-            vectors, loss = predict_dataset(self.model, ds, self.target_stats, self.device, batch_size=16)
+            vectors, loss = predict_dataset(model, ds, self.target_stats, self.device, batch_size=16)
             pred = integrate_targets(vectors)
             gt = ds.sequences[0].poses
             gt = rebase(gt)
