@@ -1,0 +1,53 @@
+"""A fine-tuning blended with the weights it started from."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ramvo.checkpoint import load_checkpoint, save_checkpoint
+from ramvo.errors import CheckpointError
+from ramvo.train.blend import blend_checkpoint, blend_weights
+
+
+def test_blend_weights_interpolates_tensor_by_tensor():
+    fine = {"w": torch.tensor([0.0, 2.0]), "i": torch.tensor([3, 4])}
+    init = {"w": torch.tensor([4.0, 6.0]), "i": torch.tensor([3, 4])}
+    assert torch.equal(blend_weights(fine, init, 0.0)["w"], fine["w"])
+    assert torch.equal(blend_weights(fine, init, 1.0)["w"], init["w"])
+    assert torch.allclose(blend_weights(fine, init, 0.25)["w"], torch.tensor([1.0, 3.0]))
+    assert torch.equal(blend_weights(fine, init, 0.5)["i"], fine["i"])
+    with pytest.raises(CheckpointError, match=r"in \[0, 1\]"):
+        blend_weights(fine, init, 1.5)
+    with pytest.raises(CheckpointError, match="different models"):
+        blend_weights(fine, {"w": init["w"]}, 0.5)
+    with pytest.raises(CheckpointError, match="different models"):
+        blend_weights(fine, {**init, "w": torch.zeros(3)}, 0.5)
+    with pytest.raises(CheckpointError, match="integers that differ"):
+        blend_weights(fine, {**init, "i": torch.tensor([3, 5])}, 0.5)
+
+
+def test_blend_checkpoint_keeps_the_fine_tunings_statistics_and_predicts(tiny_data, tiny_run, tmp_path):
+    import numpy as np
+
+    from ramvo.data.kitti import read_sequence
+    from ramvo.predict import Odometry
+
+    fine_path = tiny_run / "checkpoints" / "last.pt"
+    fine = load_checkpoint(fine_path)
+    init = dict(fine)
+    init["model"] = {k: v + 1.0 if v.is_floating_point() else v for k, v in fine["model"].items()}
+    init["target_stats"] = {"mean": [0.0] * 6, "std": [9.0] * 6}
+    init_path = save_checkpoint(tmp_path / "init.pt", init)
+    out = blend_checkpoint(fine_path, init_path, 0.25, tmp_path / "blend.pt")
+    blended = load_checkpoint(out)
+    k = next(k for k, v in fine["model"].items() if v.is_floating_point())
+    assert torch.allclose(blended["model"][k], fine["model"][k] + 0.25)
+    assert blended["target_stats"] == fine["target_stats"] and blended["config"] == fine["config"]
+    assert blended["blend"] == {"fine": str(fine_path), "init": str(init_path), "alpha": 0.25}
+    assert "opt_sup" not in blended and "calibration" not in blended
+    frames = read_sequence(tiny_data, "02").frames[:4]
+    same = blend_checkpoint(fine_path, init_path, 0.0, tmp_path / "same.pt")
+    own = Odometry.from_checkpoint(fine_path).predict(frames).poses
+    assert np.allclose(Odometry.from_checkpoint(same).predict(frames).poses, own)
+    assert not np.allclose(Odometry.from_checkpoint(out).predict(frames).poses, own)
