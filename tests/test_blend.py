@@ -51,3 +51,27 @@ def test_blend_checkpoint_keeps_the_fine_tunings_statistics_and_predicts(tiny_da
     own = Odometry.from_checkpoint(fine_path).predict(frames).poses
     assert np.allclose(Odometry.from_checkpoint(same).predict(frames).poses, own)
     assert not np.allclose(Odometry.from_checkpoint(out).predict(frames).poses, own)
+
+
+def test_renormalised_weights_predict_the_same_poses_in_other_units():
+    import numpy as np
+    from conftest import tiny_overrides
+
+    from ramvo.configs import get_config
+    from ramvo.data.targets import TargetStats
+    from ramvo.model.factory import build_model
+    from ramvo.train.blend import renormalise_output
+
+    torch.manual_seed(0)
+    model = build_model(get_config("ppo-256", tiny_overrides()))
+    src = TargetStats(mean=np.array([0.0, 0.0, 0.001, 0.0, -0.02, 0.93]), std=np.array([0.002, 0.003, 0.017, 0.024, 0.024, 0.33]))
+    dst = TargetStats(mean=np.array([0.0, 0.0, 0.002, 0.001, -0.014, 0.73]), std=np.array([0.002, 0.002, 0.017, 0.021, 0.018, 0.46]))
+    pair = torch.randn(2, 2, 96, 320)
+    model.eval()
+    with torch.no_grad():
+        before = model(pair, deterministic=True).pose.double().numpy() * src.std + src.mean
+        model.load_state_dict(renormalise_output(model.state_dict(), src, dst))
+        after = model(pair, deterministic=True).pose.double().numpy() * dst.std + dst.mean
+    assert np.allclose(before, after, atol=1e-6)
+    with pytest.raises(CheckpointError, match="same target statistics"):
+        renormalise_output({"w": torch.zeros(1)}, src, dst)

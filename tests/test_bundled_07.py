@@ -22,9 +22,9 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(not (SEQ / "image_0").is_dir(), reason="shared KITTI 07 frames not available")]
 
 #: (ATE m, RPE m, RPE deg) of `ramvo predict --checkpoint kitti-subset --images .../07/image_0`
-LEARNED = (2.1302, 0.14361, 0.28393)
-EPIPOLAR = (2.3493, 0.14269, 0.04440)
-GROUND = (1.3948, 0.06675, 0.04440)  # ... --geometry epipolar --scale ground
+LEARNED = (2.0466, 0.13904, 0.28697)
+EPIPOLAR = (2.2536, 0.13814, 0.04245)
+GROUND = (1.3963, 0.06642, 0.04245)  # ... --geometry epipolar --scale ground
 
 
 def _figures(tmp_path, geometry: str, scale: str = "pair") -> tuple[float, float, float]:

@@ -28,12 +28,13 @@ def test_the_recipe_is_the_one_that_made_the_shipped_weights():
     run_length = {field: getattr(cfg, field) for field in RUN_LENGTH_FIELDS}
     assert cfg == replace(RamvoConfig.from_dict(state["config"]), **run_length)
     assert 1 <= state["epoch"] <= BUNDLED.epochs
+    assert state["blend"]["alpha"] == BUNDLED.blend == 0.25  # a quarter of stage 1's weights
     assert (BUNDLED.pretraining, PRETRAININGS[BUNDLED.pretraining].epochs) == ("synth-gt-road", 6)
 
 
 def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     """Stage 2 fine-tunes stage 1's last weights on fold 07 with seed 3, rehearsing stage 1's
-    streets; its best checkpoint is written, stripped, to OUT/kitti-subset.pt."""
+    streets; its best checkpoint, blended with stage 1's last, is written to OUT/kitti-subset.pt."""
     calls = {}
 
     class Pre:
@@ -55,9 +56,15 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         calls["strip"] = (Path(src), Path(dst))
         return Path(dst)
 
+    def blend(fine, init, alpha, dst):
+        calls["strip"] = (Path(fine), Path(dst))
+        calls["blend"] = (Path(init), alpha)
+        return Path(dst)
+
     monkeypatch.setattr(bundled, "run_pretraining", pretraining)
     monkeypatch.setattr(bundled, "run_loo", loo)
     monkeypatch.setattr(bundled, "strip_checkpoint", strip)
+    monkeypatch.setattr(bundled, "blend_checkpoint", blend)
     out = train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run")
     assert out == tmp_path / "run" / "kitti-subset.pt"
     assert calls["pre"] == ("synth-gt-road", tmp_path / "poses", tmp_path / "run" / "pretrain",
@@ -67,13 +74,16 @@ def test_the_stages_are_chained(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
                             Pre.last_checkpoint)
     assert calls["strip"] == (tmp_path / "run" / "finetune" / f"{recipe}-seed3" / "loo-07" / "checkpoints"
                               / "best.pt", out)
+    assert calls["blend"] == (Pre.last_checkpoint, 0.25)  # blended with a quarter of stage 1's last weights
     assert calls["rehearse"] == tmp_path / "run" / "streets"  # the streets stage 1 rendered are rehearsed
     assert calls["length"] == (0.0, 4)  # the shipped fold's epochs, no CPU budget
     train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run2", streets=tmp_path / "st")
     assert calls["pre"][3] == calls["rehearse"] == tmp_path / "st"
-    plain = bundled.BundledRecipe(pretraining="synth-gt", recipe="kitti-subset", seed=1, epochs=5)
+    plain = bundled.BundledRecipe(pretraining="synth-gt", recipe="kitti-subset", seed=1, epochs=5, blend=0.0)
+    calls.pop("blend")
     train_bundled(tmp_path / "kitti", tmp_path / "poses", tmp_path / "run3", recipe=plain)
     assert calls["rehearse"] is None and calls["length"] == (0.0, 5)  # kitti-subset rehearses nothing
+    assert "blend" not in calls and calls["strip"][1] == tmp_path / "run3" / "kitti-subset.pt"  # stripped as it is
 
 
 @pytest.mark.parametrize("extra, word", [(["--set", "lr=1"], "--set"), (["--seed", "1"], "--seed"),

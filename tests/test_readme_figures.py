@@ -28,8 +28,8 @@ def _cells(line: str) -> list[str]:
     return [c.strip().replace("**", "") for c in line.strip().strip("|").split("|")]
 
 
-def test_the_engines_table_is_docs_runs_engines_rehearse_results():
-    res = json.loads((ROOT / "docs" / "runs" / "engines-rehearse" / "results.json").read_text())
+def test_the_engines_table_is_docs_runs_engines_blend_results():
+    res = json.loads((ROOT / "docs" / "runs" / "engines-blend" / "results.json").read_text())
     means = {m["engine"]: m for m in summarise_engines(res["rows"])}
     start = README.index("| mean over 00, 02, 05, 07 |")
     table = README[start:README.index("\n\n", start)].splitlines()[2:]

@@ -10,8 +10,9 @@ Two stages, each a preset of its own:
    reference CPU train), fine-tuning stage 1's last weights.
 
 Stage 2's best validation checkpoint (lowest RPE on 07, the validation drive: it chose the epoch,
-and seed 3 among seeds 0-4, see docs/bundled.md) is written, stripped to what prediction needs,
-to ``OUT/kitti-subset.pt``: the file that ships as ``ramvo/weights/kitti-subset.pt``.
+and seed 3 among seeds 0-4, see docs/bundled.md), blended with a quarter of stage 1's weights
+(:mod:`ramvo.train.blend`; the share chosen by leaving one drive out), is written with what
+prediction needs to ``OUT/kitti-subset.pt``: the file that ships as ``ramvo/weights/kitti-subset.pt``.
 
     ramvo experiment --preset bundled --data KITTI_ROOT --poses KITTI_POSES --out runs/kitti-subset
 """
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..checkpoint import strip_checkpoint
+from ..train.blend import blend_checkpoint
 from .loo import RECIPES, run_loo
 from .pretraining import run_pretraining
 
@@ -40,6 +42,9 @@ class BundledRecipe:
     epochs: int = 4
     """Stage 2's epochs, those the shipped fold trained within its budget of training CPU time: the
     preset trains exactly these (no CPU budget), so it repeats the shipped weights' updates on any CPU."""
+    blend: float = 0.25
+    """Share of stage 1's weights blended into stage 2's checkpoint (:mod:`ramvo.train.blend`;
+    0: stage 2's checkpoint as it is); 0.25 chosen by leaving one drive out (docs/bundled.md)."""
     name: str = "kitti-subset"
     """The bundled name, and the file stem of the weights written."""
 
@@ -66,4 +71,7 @@ def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = Non
                     init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
                     max_batches_per_epoch=max_batches_per_epoch, budget_cpu_s=0.0, epochs=recipe.epochs,
                     streets=streets if RECIPES[recipe.recipe].rehearse else None)
-    return strip_checkpoint(fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt")
+    best, dst = fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt"
+    if recipe.blend > 0:
+        return blend_checkpoint(best, pre.last_checkpoint, recipe.blend, dst)
+    return strip_checkpoint(best, dst)

@@ -4,7 +4,10 @@
 one architecture; ``alpha = 0`` is the fine-tuning, 1 the weights it fine-tuned. Everything but
 the weights (config, the fine-tuning's image and target statistics, camera, rate) is the
 fine-tuning's: the blend predicts as the fine-tuned model does, with part of the pretraining's
-weights; a calibration of the fine-tuning's output is dropped. Integer tensors (indices) must be
+weights. Where the two z-score their poses by other target statistics, the initial weights'
+regressor is first made to output the fine-tuning's units (:func:`renormalise_output`: exact for
+the poses; the image statistics, which differ little between a pretraining and its fine-tuning,
+are not converted). A calibration of the fine-tuning's output is dropped. Integer tensors (indices) must be
 equal in both.
 """
 
@@ -18,9 +21,10 @@ import torch
 from torch import Tensor
 
 from ..checkpoint import INFERENCE_KEYS, load_checkpoint, save_checkpoint
+from ..data.targets import TargetStats
 from ..errors import CheckpointError
 
-__all__ = ["blend_weights", "blend_checkpoint"]
+__all__ = ["REGRESSOR_HEADS", "blend_weights", "renormalise_output", "blend_checkpoint"]
 
 
 def blend_weights(fine: Mapping[str, Tensor], init: Mapping[str, Tensor], alpha: float) -> dict[str, Tensor]:
@@ -46,6 +50,26 @@ def blend_weights(fine: Mapping[str, Tensor], init: Mapping[str, Tensor], alpha:
     return out
 
 
+#: The last layer of each head of RAM-VO's regressor and the pose components it outputs.
+REGRESSOR_HEADS = {"regressor.rotation.2": slice(0, 3), "regressor.translation.2": slice(3, 6)}
+
+
+def renormalise_output(weights: Mapping[str, Tensor], src: TargetStats, dst: TargetStats) -> dict[str, Tensor]:
+    """RAM-VO weights trained on targets z-scored by ``src`` made to output them z-scored by ``dst``
+    (the regressor's last layers scaled and shifted: the same poses in other units)."""
+    if not all(f"{k}.weight" in weights and f"{k}.bias" in weights for k in REGRESSOR_HEADS):
+        raise CheckpointError("the two checkpoints z-score their poses differently and the weights have no RAM-VO "
+                              "regressor to convert: blend checkpoints with the same target statistics")
+    out = dict(weights)
+    gain = torch.as_tensor(src.std / dst.std)
+    shift = torch.as_tensor((src.mean - dst.mean) / dst.std)
+    for head, part in REGRESSOR_HEADS.items():
+        w, b = weights[f"{head}.weight"], weights[f"{head}.bias"]
+        out[f"{head}.weight"] = w * gain[part].to(w.dtype)[:, None]
+        out[f"{head}.bias"] = b * gain[part].to(b.dtype) + shift[part].to(b.dtype)
+    return out
+
+
 def blend_checkpoint(fine: str | os.PathLike[str], init: str | os.PathLike[str], alpha: float,
                      dst: str | os.PathLike[str]) -> Path:
     """Write to ``dst`` the inference checkpoint of ``fine`` with its weights blended with those of
@@ -54,7 +78,11 @@ def blend_checkpoint(fine: str | os.PathLike[str], init: str | os.PathLike[str],
     base = load_checkpoint(init)
     # a calibration fitted to the fine-tuning's output does not hold for the blend's
     kept = {k: state[k] for k in INFERENCE_KEYS if k in state and k != "calibration"}
-    kept["model"] = blend_weights(state["model"], base["model"], float(alpha))
+    init_weights = base["model"]
+    if base["target_stats"] != state["target_stats"]:  # the pretraining's poses in the fine-tuning's units
+        init_weights = renormalise_output(init_weights, TargetStats.from_dict(base["target_stats"]),
+                                          TargetStats.from_dict(state["target_stats"]))
+    kept["model"] = blend_weights(state["model"], init_weights, float(alpha))
     kept["blend"] = {"fine": str(fine), "init": str(init), "alpha": float(alpha)}
     for k in ("format_version", "kind"):
         kept.pop(k, None)
