@@ -145,7 +145,7 @@ def _python_state_to_list(st: tuple) -> list:
 
 #: What a deployable checkpoint keeps (no optimizer, memory or RNG state).
 INFERENCE_KEYS = ("config", "model", "image_stats", "target_stats", "preprocess", "camera", "fps", "epoch", "step",
-                  "best", "split", "history", "calibration", "blend")
+                  "best", "split", "history", "calibration", "blend", "soup")
 
 
 def strip_checkpoint(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:

@@ -75,3 +75,21 @@ def test_renormalised_weights_predict_the_same_poses_in_other_units():
     assert np.allclose(before, after, atol=1e-6)
     with pytest.raises(CheckpointError, match="same target statistics"):
         renormalise_output({"w": torch.zeros(1)}, src, dst)
+
+
+def test_a_soup_is_the_mean_of_its_checkpoints(tiny_run, tmp_path):
+    from ramvo.train.blend import soup_checkpoint
+
+    fine_path = tiny_run / "checkpoints" / "last.pt"
+    fine = load_checkpoint(fine_path)
+    other = dict(fine)
+    other["model"] = {k: v + 2.0 if v.is_floating_point() else v for k, v in fine["model"].items()}
+    other_path = save_checkpoint(tmp_path / "other.pt", other)
+    third = save_checkpoint(tmp_path / "third.pt", {**other, "model": {k: v + 2.0 if v.is_floating_point() else v
+                                                                       for k, v in other["model"].items()}})
+    soup = load_checkpoint(soup_checkpoint([fine_path, other_path, third], tmp_path / "soup.pt"))
+    k = next(k for k, v in fine["model"].items() if v.is_floating_point())
+    assert torch.allclose(soup["model"][k], fine["model"][k] + 2.0, atol=1e-6)  # (0 + 2 + 4) / 3
+    assert soup["target_stats"] == fine["target_stats"] and len(soup["soup"]) == 3
+    with pytest.raises(CheckpointError, match="at least one"):
+        soup_checkpoint([], tmp_path / "none.pt")

@@ -24,7 +24,7 @@ from ..checkpoint import INFERENCE_KEYS, load_checkpoint, save_checkpoint
 from ..data.targets import TargetStats
 from ..errors import CheckpointError
 
-__all__ = ["REGRESSOR_HEADS", "blend_weights", "renormalise_output", "blend_checkpoint"]
+__all__ = ["REGRESSOR_HEADS", "blend_weights", "renormalise_output", "blend_checkpoint", "soup_checkpoint"]
 
 
 def blend_weights(fine: Mapping[str, Tensor], init: Mapping[str, Tensor], alpha: float) -> dict[str, Tensor]:
@@ -86,4 +86,28 @@ def blend_checkpoint(fine: str | os.PathLike[str], init: str | os.PathLike[str],
     kept["blend"] = {"fine": str(fine), "init": str(init), "alpha": float(alpha)}
     for k in ("format_version", "kind"):
         kept.pop(k, None)
+    return save_checkpoint(dst, kept)
+
+
+def soup_checkpoint(sources: list[str | os.PathLike[str]], dst: str | os.PathLike[str]) -> Path:
+    """Write to ``dst`` the uniform average of the weights of several fine-tunings of one model from
+    one start (a "model soup": other seeds of one recipe and fold); everything else is the first's.
+    Each source's poses are first put in the first's units where their target statistics differ."""
+    if not sources:
+        raise CheckpointError("a soup needs at least one checkpoint")
+    states = [load_checkpoint(p) for p in sources]
+    first = states[0]
+    dst_stats = TargetStats.from_dict(first["target_stats"])
+    weights = []
+    for st in states:
+        w = st["model"]
+        if st["target_stats"] != first["target_stats"]:
+            w = renormalise_output(w, TargetStats.from_dict(st["target_stats"]), dst_stats)
+        weights.append(w)
+    mean = weights[0]
+    for i, w in enumerate(weights[1:], start=2):  # running mean: mean_i = mean_{i-1} + (w - mean_{i-1}) / i
+        mean = blend_weights(mean, w, 1.0 / i)
+    kept = {k: first[k] for k in INFERENCE_KEYS if k in first and k not in ("calibration", "blend")}
+    kept["model"] = mean
+    kept["soup"] = [str(p) for p in sources]
     return save_checkpoint(dst, kept)
