@@ -144,6 +144,10 @@ class RamvoConfig:
     core state after each glimpse but the last, averaged over those glimpses and added to the
     supervised loss as w times it (0 = the paper: the last state only). Prediction still reads
     the last state."""
+    init_units: bool = False
+    """With ``--init-from``: convert the starting weights' regressor to output this run's units (its
+    target statistics) before training, so the fine-tuning starts at the start's own predictions
+    instead of first re-learning their scale (:func:`ramvo.train.blend.renormalise_output`; RAM-VO)."""
     ema: float = 0.0
     """Decay of an exponential moving average of the weights, updated after every update (0 = off,
     the paper). With it, validation, the checkpoints' ``model`` and every prediction from them use
@@ -464,7 +468,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "rl": ("rl", "rl_lr", "rl_start_epoch", "rollouts", "ppo_updates", "ppo_clip", "ppo_memory",
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
-                 "step_loss", "window", "window_loss", "ema", "val_every", "seed", "num_workers", "precision"),
+                 "step_loss", "window", "window_loss", "ema", "init_units", "val_every", "seed", "num_workers", "precision"),
     "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment", "rehearse"),
     "prediction": ("predict_rollouts", "predict_seed"),
 }

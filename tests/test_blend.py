@@ -93,3 +93,31 @@ def test_a_soup_is_the_mean_of_its_checkpoints(tiny_run, tmp_path):
     assert soup["target_stats"] == fine["target_stats"] and len(soup["soup"]) == 3
     with pytest.raises(CheckpointError, match="at least one"):
         soup_checkpoint([], tmp_path / "none.pt")
+
+
+def test_init_units_starts_the_fine_tuning_at_the_starts_own_poses(tiny_data, cache_dir, tiny_run, tmp_path):
+    import numpy as np
+    from conftest import tiny_overrides
+
+    from ramvo.configs import RamvoConfig, get_config
+    from ramvo.data.targets import TargetStats
+    from ramvo.train.blend import renormalise_output
+    from ramvo.train.trainer import TrainOptions, Trainer
+
+    start = load_checkpoint(tiny_run / "checkpoints" / "last.pt")
+    start["target_stats"] = {"mean": [0.0, 0.0, 0.0, 0.0, 0.0, 0.5], "std": [0.01] * 5 + [0.2]}
+    init = save_checkpoint(tmp_path / "start.pt", start)
+    cfg = RamvoConfig.from_dict(start["config"])
+    for units in (False, True):
+        trainer = Trainer(get_config(cfg.name, [*tiny_overrides(), f"init_units={str(units).lower()}"])
+                          .replace(**{k: getattr(cfg, k) for k in ("hidden", "glimpses", "height", "width")}),
+                          TrainOptions(data=tiny_data, split="synthetic", out=tmp_path / f"run{units}",
+                                       cache_dir=cache_dir, progress=False, device="cpu", init_from=init))
+        trainer._load_data()
+        trainer._build()
+        want = start["model"] if not units else renormalise_output(
+            start["model"], TargetStats.from_dict(start["target_stats"]), trainer.target_stats)
+        got = trainer.model.state_dict()
+        assert all(torch.equal(got[k], want[k]) for k in want)
+        head = "regressor.translation.2.bias"
+        assert np.allclose(got[head].numpy(), start["model"][head].numpy()) != units

@@ -115,6 +115,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            pretrained=True, rehearse=ROAD_STREETS,
            description="kitti-subset-road-rehearse-lr1e-4 validated and saved as the moving average of its weights "
            "(decay 0.99 an update: about the last 100 updates)"),
+    Recipe("kitti-subset-road-rehearse-lr1e-4-units", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4", "init_units=true"),
+           pretrained=True, rehearse=ROAD_STREETS,
+           description="kitti-subset-road-rehearse-lr1e-4 starting from the pretraining's regressor converted to the "
+           "fine-tuning's target units (it starts at the pretraining's own predictions)"),
     Recipe("deepvo-small", "deepvo-small", ("hidden=256", "batch_size=16", "lr=3e-4", "flip_augment=true",
                                             "photometric_augment=0.1", "num_workers=0", "val_every=1"),
            description="the baseline in the same harness, from scratch"),

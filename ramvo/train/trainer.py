@@ -69,7 +69,7 @@ from ..data.preprocess import ImageStats, PreprocessSettings
 from ..data.splits import get_split
 from ..data.targets import TargetStats, integrate_targets
 from ..device import resolve_device
-from ..errors import ConfigError, TrainError
+from ..errors import CheckpointError, ConfigError, TrainError, first_line
 from ..fileio import atomic_open, check_output_dir
 from ..geometry import rebase
 from ..metrics import evaluate
@@ -325,7 +325,17 @@ class Trainer:
         if self.opt.init_from is not None:
             state = self._init_state if self._init_state is not None else load_checkpoint(self.opt.init_from)
             self._init_state = None
-            load_weights(self.model, state["model"], f"--init-from {self.opt.init_from} (config {self.cfg.name})",
+            weights = state["model"]
+            if self.cfg.init_units and state.get("target_stats") not in (None, self.target_stats.to_dict()):
+                from .blend import renormalise_output  # the start predicts its poses in this run's units
+
+                try:
+                    weights = renormalise_output(weights, TargetStats.from_dict(state["target_stats"]),
+                                                 self.target_stats)
+                except CheckpointError as exc:
+                    raise TrainError(f"--init-from {self.opt.init_from}: init_units needs a RAM-VO regressor "
+                                     f"({first_line(str(exc))}); set init_units=false") from None
+            load_weights(self.model, weights, f"--init-from {self.opt.init_from} (config {self.cfg.name})",
                          TrainError)
         forward: Any = _Forward(self.model)
         if self.dist.enabled:
