@@ -78,6 +78,7 @@ from ..progress import progress_bar
 from ..tables import finite
 from ..trajectory import write_kitti
 from . import distributed as D
+from .blend import renormalise_output
 from .step import HybridStep, _Forward
 from .validate import predict_dataset
 
@@ -327,9 +328,7 @@ class Trainer:
             self._init_state = None
             weights = state["model"]
             if self.cfg.init_units and state.get("target_stats") not in (None, self.target_stats.to_dict()):
-                from .blend import renormalise_output  # the start predicts its poses in this run's units
-
-                try:
+                try:  # the start predicts its poses in this run's units
                     weights = renormalise_output(weights, TargetStats.from_dict(state["target_stats"]),
                                                  self.target_stats)
                 except CheckpointError as exc:
