@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 import torch
 from torch import Tensor
@@ -24,7 +24,8 @@ from ..checkpoint import INFERENCE_KEYS, load_checkpoint, save_checkpoint
 from ..data.targets import TargetStats
 from ..errors import CheckpointError
 
-__all__ = ["REGRESSOR_HEADS", "blend_weights", "renormalise_output", "blend_checkpoint", "soup_checkpoint"]
+__all__ = ["REGRESSOR_HEADS", "blend_weights", "renormalise_output", "weights_in_units", "blend_checkpoint",
+           "soup_checkpoint"]
 
 
 def blend_weights(fine: Mapping[str, Tensor], init: Mapping[str, Tensor], alpha: float) -> dict[str, Tensor]:
@@ -70,44 +71,45 @@ def renormalise_output(weights: Mapping[str, Tensor], src: TargetStats, dst: Tar
     return out
 
 
+def weights_in_units(state: Mapping[str, Any], units: TargetStats) -> dict[str, Tensor]:
+    """A checkpoint state's weights made to output poses z-scored by ``units`` (its own weights
+    where its target statistics are those already; else :func:`renormalise_output`)."""
+    if state["target_stats"] == units.to_dict():
+        return dict(state["model"])
+    return renormalise_output(state["model"], TargetStats.from_dict(state["target_stats"]), units)
+
+
+def _derived(state: Mapping[str, Any]) -> dict[str, Any]:
+    """What a model derived from ``state``'s keeps of it: its inference keys, less the records
+    (a calibration, a blend, a soup) that were true of ``state``'s weights only."""
+    return {k: state[k] for k in INFERENCE_KEYS if k in state and k not in ("calibration", "blend", "soup")}
+
+
 def blend_checkpoint(fine: str | os.PathLike[str], init: str | os.PathLike[str], alpha: float,
                      dst: str | os.PathLike[str]) -> Path:
     """Write to ``dst`` the inference checkpoint of ``fine`` with its weights blended with those of
-    ``init`` (share ``alpha``); returns ``dst``. ``fine``'s ``blend`` records the two files and alpha."""
+    ``init`` (share ``alpha``), ``init``'s first put in ``fine``'s units; returns ``dst``. The
+    checkpoint's ``blend`` records the two files and alpha."""
     state = load_checkpoint(fine)
-    base = load_checkpoint(init)
-    # a calibration fitted to the fine-tuning's output does not hold for the blend's
-    kept = {k: state[k] for k in INFERENCE_KEYS if k in state and k != "calibration"}
-    init_weights = base["model"]
-    if base["target_stats"] != state["target_stats"]:  # the pretraining's poses in the fine-tuning's units
-        init_weights = renormalise_output(init_weights, TargetStats.from_dict(base["target_stats"]),
-                                          TargetStats.from_dict(state["target_stats"]))
-    kept["model"] = blend_weights(state["model"], init_weights, float(alpha))
+    units = TargetStats.from_dict(state["target_stats"])
+    kept = _derived(state)
+    kept["model"] = blend_weights(state["model"], weights_in_units(load_checkpoint(init), units), float(alpha))
     kept["blend"] = {"fine": str(fine), "init": str(init), "alpha": float(alpha)}
-    for k in ("format_version", "kind"):
-        kept.pop(k, None)
     return save_checkpoint(dst, kept)
 
 
 def soup_checkpoint(sources: list[str | os.PathLike[str]], dst: str | os.PathLike[str]) -> Path:
     """Write to ``dst`` the uniform average of the weights of several fine-tunings of one model from
     one start (a "model soup": other seeds of one recipe and fold); everything else is the first's.
-    Each source's poses are first put in the first's units where their target statistics differ."""
+    Each source's weights are first put in the first's units."""
     if not sources:
         raise CheckpointError("a soup needs at least one checkpoint")
-    states = [load_checkpoint(p) for p in sources]
-    first = states[0]
-    dst_stats = TargetStats.from_dict(first["target_stats"])
-    weights = []
-    for st in states:
-        w = st["model"]
-        if st["target_stats"] != first["target_stats"]:
-            w = renormalise_output(w, TargetStats.from_dict(st["target_stats"]), dst_stats)
-        weights.append(w)
-    mean = weights[0]
-    for i, w in enumerate(weights[1:], start=2):  # running mean: mean_i = mean_{i-1} + (w - mean_{i-1}) / i
-        mean = blend_weights(mean, w, 1.0 / i)
-    kept = {k: first[k] for k in INFERENCE_KEYS if k in first and k not in ("calibration", "blend")}
+    first = load_checkpoint(sources[0])
+    units = TargetStats.from_dict(first["target_stats"])
+    mean = dict(first["model"])
+    for i, src in enumerate(sources[1:], start=2):  # running mean: mean_i = mean_{i-1} + (w_i - mean_{i-1}) / i
+        mean = blend_weights(mean, weights_in_units(load_checkpoint(src), units), 1.0 / i)
+    kept = _derived(first)
     kept["model"] = mean
     kept["soup"] = [str(p) for p in sources]
     return save_checkpoint(dst, kept)

@@ -78,7 +78,7 @@ from ..progress import progress_bar
 from ..tables import finite
 from ..trajectory import write_kitti
 from . import distributed as D
-from .blend import renormalise_output
+from .blend import weights_in_units
 from .step import HybridStep, _Forward
 from .validate import predict_dataset
 
@@ -327,10 +327,9 @@ class Trainer:
             state = self._init_state if self._init_state is not None else load_checkpoint(self.opt.init_from)
             self._init_state = None
             weights = state["model"]
-            if self.cfg.init_units and state.get("target_stats") not in (None, self.target_stats.to_dict()):
+            if self.cfg.init_units and state.get("target_stats") is not None:
                 try:  # the start predicts its poses in this run's units
-                    weights = renormalise_output(weights, TargetStats.from_dict(state["target_stats"]),
-                                                 self.target_stats)
+                    weights = weights_in_units(state, self.target_stats)
                 except CheckpointError as exc:
                     raise TrainError(f"--init-from {self.opt.init_from}: init_units needs a RAM-VO regressor "
                                      f"({first_line(str(exc))}); set init_units=false") from None
@@ -468,9 +467,10 @@ class Trainer:
         cfg = self.cfg
         return cfg.rl != "none" and cfg.policy == "learned" and cfg.glimpses > 1 and self.epoch >= cfg.rl_start_epoch
 
-    def _window_batches(self) -> list[Tensor]:
-        """The epoch's batches of whole windows (``window`` of the config): own windows and, with
-        rehearsal, that share of rehearsal windows, shuffled window by window."""
+    def _batches(self) -> list[Tensor]:
+        """The epoch's batches: windows of ``window`` consecutive pairs (1: the pairs one by one) of the
+        training drives and, with rehearsal, that share of the epoch's windows from the rehearsal
+        drives, shuffled window by window, whole windows a batch."""
         W, cfg = self.cfg.window, self.cfg
         starts = window_starts([len(s) - 1 for s in self.train_set.sequences], W, cfg.seed, self.epoch)
         own = torch.cat(starts[: len(self.train_seqs)])
@@ -488,21 +488,6 @@ class Trainer:
         per_batch = cfg.batch_size // W
         pairs = (first[:, None] + torch.arange(W)).reshape(-1, W)
         batches = [pairs[i : i + per_batch].reshape(-1) for i in range(0, len(pairs), per_batch)]
-        if self.opt.max_batches_per_epoch is not None:
-            batches = batches[: self.opt.max_batches_per_epoch]
-        return batches
-
-    def _batches(self) -> list[Tensor]:
-        if self.cfg.window > 1:
-            return self._window_batches()
-        if self.rehearse_seqs:
-            order = rehearsal_order(self.own_pairs, len(self.train_set) - self.own_pairs, self.cfg.rehearse,
-                                    self.cfg.seed, self.epoch)
-        else:
-            order = epoch_order(len(self.train_set), self.cfg.seed, self.epoch)
-        mine = order[self.dist.rank :: self.dist.world_size]
-        bs = self.cfg.batch_size
-        batches = [mine[i : i + bs] for i in range(0, len(mine), bs)]
         if self.opt.max_batches_per_epoch is not None:
             batches = batches[: self.opt.max_batches_per_epoch]
         return batches
