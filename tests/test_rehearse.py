@@ -186,3 +186,36 @@ def test_the_committed_rehearsal_runs_are_the_recipe():
     for name in ("kitti-subset-road-rehearse", "kitti-subset-road-rehearse-lr1e-4",
                  "kitti-subset-road-rehearse75-lr1e-4"):
         assert RECIPES[name].rehearse == PRETRAININGS["synth-gt-road"].train
+
+
+def test_a_fold_rehearses_the_streets_of_the_drives_it_trains_on(monkeypatch, tmp_path):
+    """-allposes: each fold rehearses the pretraining's streets and those along the whole drives of
+    its real training drives, never the held-out drive's nor 07's; run_loo hands them to the trainer."""
+    from ramvo.data.splits import SHARED_SUBSET
+    from ramvo.experiment import loo
+
+    recipe = "kitti-subset-road-rehearse-lr1e-4-allposes"
+    seen: dict[str, tuple[str, ...]] = {}
+
+    def fake_train(cfg, opts):
+        seen[opts.split] = opts.rehearse_drives
+        opts.out.mkdir(parents=True)
+
+    monkeypatch.setattr(loo, "train", fake_train)
+    loo.run_loo(recipe, tmp_path, tmp_path / "loo", init_from=tmp_path / "init.pt", streets=tmp_path)
+    for fold in SHARED_SUBSET:
+        drives = seen[f"loo-{fold}"]
+        assert drives == loo.RECIPES[recipe].rehearsal(fold)
+        assert set(drives) == set(loo.ROAD_STREETS) | (set(loo.TRAINED_STREETS) - {fold})
+        assert fold not in drives and "07" not in drives
+
+
+def test_a_recipe_rehearsing_07_is_refused(monkeypatch, tmp_path):
+    from ramvo.errors import ExperimentError
+    from ramvo.experiment import loo
+
+    monkeypatch.setitem(loo.RECIPES, "bad", loo.Recipe("bad", "anchored-256", ("rehearse=0.5",),
+                                                       rehearse=loo.ROAD_STREETS, rehearse_trained=("05", "07")))
+    monkeypatch.setattr(loo, "train", lambda cfg, opts: pytest.fail("trained"))
+    with pytest.raises(ExperimentError, match="rehearses 07, drives of the shared subset"):
+        loo.run_loo("bad", tmp_path, tmp_path / "loo", streets=tmp_path)

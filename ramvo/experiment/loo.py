@@ -30,7 +30,7 @@ from ..plots.training import read_history
 from ..train.trainer import TrainOptions, train
 from ..trajectory import read_kitti
 
-__all__ = ["Recipe", "RECIPES", "KEYS", "LAST", "recipe_config", "fold_dir", "run_loo", "fold_row", "seed_base",
+__all__ = ["Recipe", "RECIPES", "ROAD_STREETS", "TRAINED_STREETS", "KEYS", "LAST", "recipe_config", "fold_dir", "run_loo", "fold_row", "seed_base",
            "mean_figures", "constant_rows", "speed_figures", "loo_table", "calibrate_folds", "CALIBRATED"]
 
 KEYS = (("val_t_rel", "t_rel %", 1), ("val_r_rel", "r_rel deg/100m", 1), ("val_ate", "ATE m", 2),
@@ -55,10 +55,21 @@ class Recipe:
     rehearse: tuple[str, ...] = ()
     """Drives of the rendered streets (``streets`` of :func:`run_loo`) its ``rehearse`` share of each
     epoch is drawn from: those its pretraining trained on, never one of the shared subset."""
+    rehearse_trained: tuple[str, ...] = ()
+    """Drives of the shared subset whose streets (rendered along their whole ground-truth drive)
+    are rehearsed too, each only in the folds that train on its real frames: never the held-out
+    drive's motion, never 07's (a test drive of the paper)."""
+
+    def rehearsal(self, fold: str) -> tuple[str, ...]:
+        """The streets fold ``fold`` rehearses."""
+        return (*self.rehearse, *(d for d in self.rehearse_trained if d != fold))
 
 
 ROAD_STREETS = ("04", "06", "08", "09")
 """The streets the pretraining synth-gt-road trained on, which its rehearsing recipes draw from."""
+TRAINED_STREETS = ("00", "02", "05")
+"""The shared subset's drives whose whole ground-truth motion a fold may rehearse as streets
+(those it trains on; 07 is never rendered)."""
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("anchored", "anchored-256", description="anchored-256 from scratch"),
@@ -97,6 +108,12 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4"), pretrained=True,
            rehearse=ROAD_STREETS,
            description="kitti-subset-road-rehearse at a third of the learning rate"),
+    Recipe("kitti-subset-road-rehearse-lr1e-4-allposes", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4"), pretrained=True,
+           rehearse=ROAD_STREETS, rehearse_trained=TRAINED_STREETS,
+           description="kitti-subset-road-rehearse-lr1e-4 rehearsing also the streets along the whole drives of "
+           "the fold's real training drives (00, 02, 05 but the held-out one; 07 never): 2.0-2.7x the "
+           "motion and 2.3-3.1x the gentle curves (0.1-0.5 deg a frame)"),
     Recipe("kitti-subset-road-rehearse75-lr1e-4", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.75", "lr=1e-4"), pretrained=True,
            rehearse=ROAD_STREETS,
@@ -164,7 +181,7 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
                               "give their folder (--streets DIR, as given to --preset pretrain)")
     if streets is not None and not r.rehearse:
         raise ExperimentError(f"--streets: recipe {recipe!r} rehearses no streets; leave it out")
-    leak = sorted(set(r.rehearse) & set(SHARED_SUBSET))
+    leak = sorted(set(r.rehearse) & set(SHARED_SUBSET) | set(r.rehearse_trained) - set(TRAINED_STREETS))
     if leak:  # a guard for new entries of RECIPES
         raise ExperimentError(f"recipe {recipe!r} rehearses {', '.join(leak)}, drives of the shared subset")
     unknown = [f for f in folds if f not in SHARED_SUBSET]
@@ -182,7 +199,7 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
                                    cache_dir=cache_dir, progress=progress,
                                    max_batches_per_epoch=max_batches_per_epoch,
                                    rehearse=Path(streets) if r.rehearse else None,  # type: ignore[arg-type]
-                                   rehearse_drives=r.rehearse or None))
+                                   rehearse_drives=r.rehearsal(fold) or None))
                 (d / "done").touch()
             done.append(d)
     return done
