@@ -114,6 +114,10 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            description="kitti-subset-road-rehearse-lr1e-4 rehearsing also the streets along the whole drives of "
            "the fold's real training drives (00, 02, 05 but the held-out one; 07 never): 2.0-2.7x the "
            "motion and 2.3-3.1x the gentle curves (0.1-0.5 deg a frame)"),
+    Recipe("kitti-subset-road-rehearse-lr1e-4-rot3", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4", "rot_weight=3"),
+           pretrained=True, rehearse=ROAD_STREETS,
+           description="kitti-subset-road-rehearse-lr1e-4 with the rotation part of the loss weighted 3x"),
     Recipe("kitti-subset-road-rehearse75-lr1e-4", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.75", "lr=1e-4"), pretrained=True,
            rehearse=ROAD_STREETS,
