@@ -70,7 +70,7 @@ def train_bundled(data: Path, poses: Path, out: Path, streets: Path | None = Non
     fold, = run_loo(recipe.recipe, Path(data), out / "finetune", seeds=(recipe.seed,), folds=(recipe.fold,),
                     init_from=pre.last_checkpoint, cache_dir=cache_dir, progress=progress,
                     max_batches_per_epoch=max_batches_per_epoch, budget_cpu_s=0.0, epochs=recipe.epochs,
-                    streets=streets if RECIPES[recipe.recipe].rehearse else None)
+                    streets=streets if RECIPES[recipe.recipe].rehearses else None)
     best, dst = fold / "checkpoints" / "best.pt", out / f"{recipe.name}.pt"
     if recipe.blend > 0:
         return blend_checkpoint(best, pre.last_checkpoint, recipe.blend, dst)

@@ -60,6 +60,11 @@ class Recipe:
     are rehearsed too, each only in the folds that train on its real frames: never the held-out
     drive's motion, never 07's (a test drive of the paper)."""
 
+    @property
+    def rehearses(self) -> bool:
+        """Whether its folds draw a share of each epoch from rendered streets."""
+        return bool(self.rehearse or self.rehearse_trained)
+
     def rehearsal(self, fold: str) -> tuple[str, ...]:
         """The streets fold ``fold`` rehearses."""
         return (*self.rehearse, *(d for d in self.rehearse_trained if d != fold))
@@ -180,12 +185,12 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
         raise ExperimentError(f"recipe {recipe!r} fine-tunes a pretraining: give its checkpoint "
                               "(--init-from CKPT: the checkpoints/last.pt of `ramvo experiment --preset pretrain "
                               "--recipe synth-gt`)")
-    if r.rehearse and streets is None:
-        raise ExperimentError(f"recipe {recipe!r} rehearses the streets {', '.join(r.rehearse)} of its pretraining: "
+    if r.rehearses and streets is None:
+        raise ExperimentError(f"recipe {recipe!r} rehearses the streets {', '.join(r.rehearse + r.rehearse_trained)}: "
                               "give their folder (--streets DIR, as given to --preset pretrain)")
-    if streets is not None and not r.rehearse:
+    if streets is not None and not r.rehearses:
         raise ExperimentError(f"--streets: recipe {recipe!r} rehearses no streets; leave it out")
-    leak = sorted(set(r.rehearse) & set(SHARED_SUBSET) | set(r.rehearse_trained) - set(TRAINED_STREETS))
+    leak = sorted((set(r.rehearse) & set(SHARED_SUBSET)) | (set(r.rehearse_trained) - set(TRAINED_STREETS)))
     if leak:  # a guard for new entries of RECIPES
         raise ExperimentError(f"recipe {recipe!r} rehearses {', '.join(leak)}, drives of the shared subset")
     unknown = [f for f in folds if f not in SHARED_SUBSET]
@@ -202,7 +207,7 @@ def run_loo(recipe: str, data: Path, out: Path, seeds: Sequence[int | None] = (N
                                    init_from=None if resume or not r.pretrained else Path(init_from),  # type: ignore[arg-type]
                                    cache_dir=cache_dir, progress=progress,
                                    max_batches_per_epoch=max_batches_per_epoch,
-                                   rehearse=Path(streets) if r.rehearse else None,  # type: ignore[arg-type]
+                                   rehearse=Path(streets) if r.rehearses else None,  # type: ignore[arg-type]
                                    rehearse_drives=r.rehearsal(fold) or None))
                 (d / "done").touch()
             done.append(d)
