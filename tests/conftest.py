@@ -12,11 +12,13 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 # Tests use tiny models: one intra-op thread is as fast and avoids oversubscribing the
@@ -124,6 +126,18 @@ def refused(proc: subprocess.CompletedProcess[str], command: str, *names: str, l
     for name in names:
         assert name in last, f"{name!r} not in {last!r}"
     return last
+
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def load_script(name: str) -> types.ModuleType:
+    """``scripts/NAME.py`` imported as a module (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 # ---------------------------------------------------------------- small datasets and configs

@@ -123,6 +123,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4", "rot_weight=3"),
            pretrained=True, rehearse=ROAD_STREETS,
            description="kitti-subset-road-rehearse-lr1e-4 with the rotation part of the loss weighted 3x"),
+    Recipe("kitti-subset-road-rehearse-lr1e-4-skip", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4", "skip_augment=0.3"),
+           pretrained=True, rehearse=ROAD_STREETS,
+           description="kitti-subset-road-rehearse-lr1e-4 with 3 pairs in 10 (real and rehearsed) spanning two "
+           "frames: steps up to 2.2 m on the real drives (02, the fastest, reaches 1.54 m a frame)"),
     Recipe("kitti-subset-road-rehearse75-lr1e-4", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.75", "lr=1e-4"), pretrained=True,
            rehearse=ROAD_STREETS,
