@@ -1,7 +1,8 @@
 """The end-to-end demo: synthetic data -> train -> predict -> evaluate -> plots.
 
 Runs on a CPU laptop with no download: it synthesizes a small KITTI-format
-dataset (four training sequences, one held-out test sequence), trains the
+dataset (four training sequences, one held-out test sequence) through KITTI's
+camera resized to the size the model reads (300x90 for ``demo``), trains the
 ``demo`` config, predicts the held-out sequence, and compares it with the
 constant-motion baseline (the mean training step straight ahead).
 """
@@ -19,6 +20,7 @@ import numpy as np
 
 from .baselines.constant import constant_motion, mean_step_length
 from .configs import get_config
+from .data.camera import KITTI_CAMERA
 from .data.kitti import read_sequence
 from .data.preprocess import load_gray, preprocess
 from .errors import ConfigError
@@ -70,12 +72,14 @@ def run_demo(
     out = check_output_dir(out, "demo folder")
     data = out / "data"
     train_names, test_name = list(TRAIN_SEQUENCES), TEST_SEQUENCE
-    log.info("[1/4] synthesizing %d frames x %d sequences in %s", frames, len(train_names) + 1, data)
-    marker = {"seed": seed, "frames": frames, "sequences": train_names + [test_name]}
+    camera = KITTI_CAMERA.resized(cfg.width, cfg.height)
+    log.info("[1/4] synthesizing %d frames x %d sequences at %dx%d in %s", frames, len(train_names) + 1,
+             camera.width, camera.height, data)
+    marker = {"seed": seed, "frames": frames, "sequences": train_names + [test_name], "size": list(camera.size)}
     if _synthesized(data, marker):
         log.info("      reusing the synthetic data already in %s", data)
     else:
-        synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress)
+        synthesize(data, train_names + [test_name], frames, seed=seed, workers=2, progress=progress, camera=camera)
         write_json(data / "demo-synth.json", marker)
     stamps.append(("synthesis", time.monotonic()))
 
@@ -151,8 +155,8 @@ def _torch_threads(n: int) -> Iterator[None]:
 
 
 def _synthesized(data: Path, marker: dict[str, Any]) -> bool:
-    """True when ``data`` already holds the demo's sequences made with the same seed and length
-    (synthesis is deterministic, so rendering again would write the same files)."""
+    """True when ``data`` already holds the demo's sequences made with the same seed, length and
+    frame size (synthesis is deterministic, so rendering again would write the same files)."""
     if read_json(data / "demo-synth.json") != marker:
         return False
     frames = marker["frames"]

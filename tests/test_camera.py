@@ -124,6 +124,27 @@ def test_a_ray_lands_where_the_model_camera_sees_it(src):
     assert mapping.scale[0] == pytest.approx(KITTI_CAMERA.fx / src.fx)
 
 
+@pytest.mark.parametrize("size", [(300, 90), (620, 188), (1241, 376)])
+def test_a_resized_camera_sees_the_ray_where_the_resized_frame_shows_it(size):
+    point = np.array([3.0, -0.5, 20.0])
+    small = KITTI_CAMERA.resized(*size)
+    assert small.size == size
+    frame = cv2.resize(_spot(KITTI_CAMERA, point, 12.0), size, interpolation=cv2.INTER_AREA)
+    u, v = _centroid(frame)
+    assert u == pytest.approx(small.fx * point[0] / point[2] + small.cx, abs=0.05)
+    assert v == pytest.approx(small.fy * point[1] / point[2] + small.cy, abs=0.05)
+    back = small.resized(*KITTI_CAMERA.size)
+    assert back.size == KITTI_CAMERA.size
+    assert (back.fx, back.fy, back.cx, back.cy) == pytest.approx(
+        (KITTI_CAMERA.fx, KITTI_CAMERA.fy, KITTI_CAMERA.cx, KITTI_CAMERA.cy), rel=1e-12)
+
+
+@pytest.mark.parametrize("size", [(0, 90), (300, -1), (300.0, 90), (True, 90)])
+def test_a_resized_camera_needs_positive_whole_sizes(size):
+    with pytest.raises(CalibrationError, match="positive whole-number"):
+        KITTI_CAMERA.resized(*size)
+
+
 def test_a_crop_is_put_back_where_it_was_and_padding_is_reported():
     """Frames cropped out of KITTI frames (same focal length, principal point shifted) land
     pixel for pixel where they were; the rest of the model's view is padded and said so."""

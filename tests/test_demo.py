@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from ramvo.cli import main
-from ramvo.demo import TEST_SEQUENCE, _beats
+from ramvo.demo import TEST_SEQUENCE, _beats, _synthesized
+from ramvo.fileio import write_json
 
 
 def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
@@ -46,6 +47,21 @@ def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
     stamp = (out / "data" / "poses" / "00.txt").stat().st_mtime_ns
     assert main(args) == code
     assert (out / "data" / "poses" / "00.txt").stat().st_mtime_ns == stamp
+
+
+def test_data_synthesized_at_another_size_is_not_reused(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    (data / "sequences" / "00" / "image_0").mkdir(parents=True)
+    (data / "poses").mkdir()
+    for k in range(2):
+        (data / "sequences" / "00" / "image_0" / f"{k:06d}.png").write_bytes(b"")
+    (data / "poses" / "00.txt").write_text("pose\npose\n")
+    marker = {"seed": 0, "frames": 2, "sequences": ["00"], "size": [300, 90]}
+    write_json(data / "demo-synth.json", marker)
+    assert _synthesized(data, marker)
+    for old in ({k: v for k, v in marker.items() if k != "size"}, {**marker, "size": [1241, 376]}):
+        write_json(data / "demo-synth.json", old)
+        assert not _synthesized(data, marker)
 
 
 def test_beating_constant_motion_needs_drift_and_translation_rpe() -> None:

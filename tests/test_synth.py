@@ -285,6 +285,54 @@ def test_contrast_and_texture_near_kitti(plan, renderer) -> None:
         assert 0.55 < s / k < 1.8, (key, s, k)
 
 
+def _sobel_x(img: np.ndarray) -> float:
+    return float(np.abs(cv2.Sobel(img.astype(np.float32), cv2.CV_32F, 1, 0, ksize=3)).mean())
+
+
+def _laplacian_std(img: np.ndarray) -> float:
+    return float(cv2.Laplacian(img.astype(np.float32), cv2.CV_32F, ksize=1).std())
+
+
+def test_a_small_camera_renders_what_a_kitti_frame_resized_down_shows(plan, renderer) -> None:
+    """KITTI's camera at the demo's 300x90 renders like KITTI frames shrunk with INTER_AREA.
+
+    Measured (4 frames of sequence 00, seed 0): mean absolute difference 5.4-6.9 grey levels
+    (a half-pixel shift of the shrunk frame alone gives 5-6.5, a one-pixel shift 10-13), image
+    std within 1 %, mean |Sobel x| within 4 %, Laplacian std 7-23 % higher (foliage cut-outs
+    and polygon outlines are point-sampled, where the shrunk frame averages 17 samples), and
+    noise std 0.45 against 0.44. With KITTI's per-pixel noise, blur and mip levels unscaled at
+    300x90: difference 7.2-9.0, Sobel 9-17 % lower and Laplacian 17-30 % lower (a 0.5 px blur
+    of coarse pixels), noise 3.4 times higher.
+    """
+    small_camera = KITTI_CAMERA.resized(300, 90)
+    small = sequence_renderer(plan, 0, small_camera)
+
+    def shrink(img: np.ndarray) -> np.ndarray:
+        return cv2.resize(img, small_camera.size, interpolation=cv2.INTER_AREA)
+
+    mad, std, sobel, lap = [], [], [], []
+    for k in (0, 30, 60, 89):
+        args = {"exposure": float(plan.exposure[k]), "noise_offset": tuple(int(o) for o in plan.noise_offsets[k])}
+        direct = small.render(plan.poses[k], **args)[0]
+        shrunk = shrink(renderer.render(plan.poses[k], **args)[0])
+        assert direct.shape == shrunk.shape == (90, 300)
+        mad.append(np.abs(direct.astype(np.float32) - shrunk).mean())
+        std.append(direct.std() / shrunk.std())
+        sobel.append(_sobel_x(direct) / _sobel_x(shrunk))
+        lap.append(_laplacian_std(direct) / _laplacian_std(shrunk))
+    assert np.mean(mad) < 7.0, mad
+    assert 0.98 < np.mean(std) < 1.02, std
+    assert 0.94 < np.mean(sobel) < 1.06, sobel
+    assert 0.92 < np.mean(lap) < 1.32, lap
+
+    def noise(render, size_down) -> float:  # two noise patterns of one view: only the noise differs
+        a, b = (size_down(render(plan.poses[0], noise_offset=o)[0]).astype(np.float32) for o in ((0, 0), (37, 501)))
+        return float((a - b).std() / np.sqrt(2.0))
+
+    ratio = noise(small.render, lambda img: img) / noise(renderer.render, shrink)
+    assert 0.9 < ratio < 1.15, ratio
+
+
 def test_exposure_drifts_a_few_percent(plan) -> None:
     e = plan.exposure
     assert e[0] == pytest.approx(1.0, abs=0.01)

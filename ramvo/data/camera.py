@@ -90,6 +90,20 @@ class Camera:
         return (f"fx {self.fx:.1f}, fy {self.fy:.1f}, cx {self.cx:.1f}, cy {self.cy:.1f} "
                 f"at {self.width}x{self.height}")
 
+    def resized(self, width: int, height: int) -> Camera:
+        """The same camera for its frames resized to ``width x height`` (as ``cv2.resize`` does).
+
+        ``fx`` and ``cx`` scale by ``s = width / self.width``, ``fy`` and ``cy`` by
+        ``height / self.height``, with pixel centres at integers: ``c' = (c + 0.5) s - 0.5``.
+        Raises :class:`CalibrationError` unless both sizes are positive whole numbers.
+        """
+        for name, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise CalibrationError(f"a resized camera needs a positive whole-number {name}, got {value!r}")
+        sx, sy = int(width) / self.width, int(height) / self.height
+        return Camera(int(width), int(height), self.fx * sx, self.fy * sy,
+                      (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5)
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 

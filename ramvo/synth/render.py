@@ -11,6 +11,11 @@ with bilinear interpolation), so textures neither alias nor shimmer. Shading
 adds a per-polygon sun factor, distance haze, exposure, vignetting, a slight
 lens blur and sensor noise.
 
+Noise and blur are given for KITTI's pixels. A camera with coarser pixels (shorter focal
+lengths in pixels, such as ``KITTI_CAMERA.resized(300, 90)``) renders frames that look, in
+their statistics, like KITTI-size frames area-averaged down to its size (``cv2.INTER_AREA``):
+see :func:`pixel_scale`.
+
 Pixel ``(x, y)`` (integer, centre of the pixel) sees the ray
 ``((x - cx) / fx, (y - cy) / fy, 1)`` in the camera frame (``x`` right,
 ``y`` down, ``z`` forward): exactly KITTI's pinhole model.
@@ -32,7 +37,7 @@ from .world import World
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Camera", "KITTI_CAMERA", "Renderer", "render"]  # the camera lives in ramvo.data.camera
+__all__ = ["Camera", "KITTI_CAMERA", "Renderer", "render", "pixel_scale"]  # the camera lives in ramvo.data.camera
 
 _PAD = 2
 _LEVELS = 7
@@ -148,6 +153,55 @@ def _clip_near(v: np.ndarray) -> np.ndarray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
+def pixel_scale(camera: Camera) -> tuple[float, float]:
+    """How many KITTI pixels one pixel of ``camera`` spans, across and down (at least 1).
+
+    ``KITTI_CAMERA.fx / fx`` and ``KITTI_CAMERA.fy / fy``: about 4.14 and 4.18 for KITTI's
+    camera resized to 300x90, 1 for KITTI's camera and for cameras with finer pixels.
+    """
+    return (max(1.0, KITTI_CAMERA.fx / abs(camera.fx)), max(1.0, KITTI_CAMERA.fy / abs(camera.fy)))
+
+
+def _kernel_variance(sigma: float) -> float:
+    """Variance (pixels squared) of the kernel ``cv2.GaussianBlur`` uses on float32 images for ``sigma``."""
+    if sigma <= 0:
+        return 0.0
+    size = int(round(sigma * 8.0 + 1.0)) | 1  # OpenCV's kernel size for float images
+    kernel = cv2.getGaussianKernel(size, sigma, cv2.CV_64F).ravel()
+    offsets = np.arange(size, dtype=np.float64) - size // 2
+    return float(kernel @ offsets**2)
+
+
+def _scaled_blur(blur: float, scale: float) -> float:
+    """The blur (sigma, pixels) of pixels ``scale`` KITTI pixels wide: a KITTI frame blurred by
+    ``blur`` and area-averaged down by ``scale``, in one Gaussian of the same variance.
+
+    The area average of ``scale`` pixels adds the variance ``(scale**2 - 1) / 12`` (KITTI
+    pixels squared) to the blur's; the sum is ``scale**2`` times smaller in the coarse pixels.
+    """
+    if scale <= 1.0:
+        return blur
+    target = (_kernel_variance(blur) + (scale * scale - 1.0) / 12.0) / (scale * scale)
+    lo, hi = 0.0, math.sqrt(target) + 1.0
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _kernel_variance(mid) < target else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _lod_bias(scale: float) -> float:
+    """Mip-level offset for pixels ``scale`` KITTI pixels wide (0 at KITTI's size, -0.71 at a quarter).
+
+    A texture sample of mip level ``k`` is about as blurred as a box of variance ``4**k / 4``
+    texels squared (the level's 2x2 averages and the bilinear tent). ``scale`` KITTI pixels at
+    level ``k`` averaged together are as blurred as ``4**k (1 / 4 + (scale**2 - 1) / 12)``:
+    less than level ``k + log2(scale)``, which the footprint of a coarse pixel picks.
+    """
+    if scale <= 1.0:
+        return 0.0
+    return 0.5 * math.log2((scale * scale + 2.0) / (3.0 * scale * scale))
+
+
 class Renderer:
     """Renders ``(image uint8 [H, W], depth float32 [H, W])`` of a world from a pose.
 
@@ -156,6 +210,14 @@ class Renderer:
     deviation (grey levels) of additive sensor noise, ``noise_seed`` seeds its
     pattern; ``vignetting`` the relative darkening of the image corners;
     ``blur`` the standard deviation (pixels) of a Gaussian lens blur.
+
+    ``noise`` and ``blur`` are those of KITTI's pixels. Through a camera whose pixels each
+    span ``sx x sy`` of KITTI's (:func:`pixel_scale`; ``s = sqrt(sx sy)``), frames get the
+    noise of ``s x s`` KITTI pixels averaged (``noise / s``), the blur of ``blur`` and of
+    that area average (:func:`_scaled_blur`), and textures from a finer mip level than the
+    pixel footprint (:func:`_lod_bias`), so that they look like KITTI frames resized down
+    with ``cv2.INTER_AREA``. KITTI's camera, and cameras with finer pixels, render with
+    ``noise`` and ``blur`` as given.
     """
 
     def __init__(
@@ -185,11 +247,14 @@ class Renderer:
         self.lod_d = (self.gamma * np.log2(dnorm)).astype(np.float32)
         r2 = ((self.px[None, :] - camera.cx) / (W / 2)) ** 2 + ((self.py[:, None] - camera.cy) / (W / 2)) ** 2
         self.vignette = (1.0 - vignetting * r2).astype(np.float32) * exposure
+        scale = math.sqrt(math.prod(pixel_scale(camera)))  # KITTI pixels per pixel, each way on average
+        self.noise = noise / scale
         self.noise_pool = (
-            np.random.default_rng([noise_seed, 0x401]).standard_normal((2 * H, 2 * W)).astype(np.float32) * noise
+            np.random.default_rng([noise_seed, 0x401]).standard_normal((2 * H, 2 * W)).astype(np.float32) * self.noise
         )
         self.haze = float(haze)
-        self.blur = float(blur)
+        self.blur = float(_scaled_blur(blur, scale))
+        self.lod_bias = _lod_bias(scale)
         # frustum side planes (inward unit normals) for sphere culling
         planes = []
         for sx in (-1.0, 1.0):
@@ -300,7 +365,7 @@ class Renderer:
 
         rho = np.sqrt(np.linalg.norm(np.cross(tex_u[:, :3], tex_v[:, :3]), axis=1))
         with np.errstate(divide="ignore"):
-            lod = np.log2(rho / cam.fx) - 0.5 * (1.0 + _LOD_ANISO) * np.log2(np.abs(c))
+            lod = np.log2(rho / cam.fx) + self.lod_bias - 0.5 * (1.0 + _LOD_ANISO) * np.log2(np.abs(c))
         return {
             "verts": verts,
             "lin": np.stack([lin_w, texel_form(tex_u, TILE_WIDTH), texel_form(tex_v, heights)], axis=1),
@@ -506,7 +571,7 @@ class Renderer:
         gid = len(prims["tile"]) + 1
         ground_forms = self._background(R, C, wbuf, ibuf, gid)
         dens = self.world.tiles[self.terrain_tile].density
-        ground_lod = math.log2(dens / self.cam.fx) - 0.5 * (1.0 + _LOD_ANISO) * math.log2(self.world.ground_height)
+        ground_lod = math.log2(dens / self.cam.fx) + self.lod_bias - 0.5 * (1.0 + _LOD_ANISO) * math.log2(self.world.ground_height)
         # per-index tables: 0 = nothing drawn (haze colour), 1..m = primitives, m + 1 = terrain
         lin = np.concatenate([np.zeros((1, 3, 3)), np.nan_to_num(prims["lin"]), ground_forms[None]])
         tile = np.concatenate([[self.sky_tile], prims["tile"], [self.terrain_tile]]).astype(np.int32)
