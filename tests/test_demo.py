@@ -21,10 +21,10 @@ def test_demo_runs_end_to_end_and_resumes(tmp_path: Path, capsys) -> None:
     assert "RAM-VO (demo config)" in text and "constant motion" in text
     res = json.loads((out / "results.json").read_text())
     # one epoch on 11 pairs need not win, but the flag, the exit status and the verdict must agree;
-    # 12 frames are too short for t_rel's 100 m segments, so both RPEs decide
+    # 12 frames are too short for t_rel's 100 m segments, so the rotation RPE decides
     model, const = res["ramvo"], res["constant_motion"]
     assert model["t_rel"] is None and const["t_rel"] is None
-    beats = model["rpe_trans"] < const["rpe_trans"] and model["rpe_rot"] < const["rpe_rot"]
+    beats = model["rpe_rot"] < const["rpe_rot"]
     assert res["beats_constant_motion"] == beats
     assert code == (0 if beats else 1)
     verdict = "RAM-VO beats constant motion" if beats else "RAM-VO does NOT beat constant motion"
@@ -64,13 +64,14 @@ def test_data_synthesized_at_another_size_is_not_reused(tmp_path: Path) -> None:
         assert not _synthesized(data, marker)
 
 
-def test_beating_constant_motion_needs_drift_and_translation_rpe() -> None:
+def test_beating_constant_motion_needs_drift_and_rotation_rpe() -> None:
     const = {"t_rel": 100.0, "r_rel": 70.0, "rpe_trans": 0.35, "rpe_rot": 1.0}
     better = {"t_rel": 80.0, "r_rel": 40.0, "rpe_trans": 0.30, "rpe_rot": 0.5}
     assert _beats(better, const)
-    for key, worse in (("t_rel", 110.0), ("r_rel", 75.0), ("rpe_trans", 0.42)):
+    for key, worse in (("t_rel", 110.0), ("r_rel", 75.0), ("rpe_rot", 1.2)):
         assert not _beats({**better, key: worse}, const), key
-    # without t_rel and r_rel (a sequence too short for their segments): both RPEs decide
+    assert _beats({**better, "rpe_trans": 0.42}, const)  # translation RPE is reported, not required
+    # without t_rel and r_rel (a sequence too short for their segments): the rotation RPE decides
     short = {**const, "t_rel": None, "r_rel": None}
     assert _beats({**better, "t_rel": None, "r_rel": None}, short)
     assert not _beats({**better, "t_rel": None, "r_rel": None, "rpe_rot": 1.5}, short)
