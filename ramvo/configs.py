@@ -174,6 +174,9 @@ class RamvoConfig:
     skip_augment: float = 0.0
     """Probability that a training pair skips a frame: frames t and t+2, the target their exact
     composed motion (the same street twice as fast; widens the speeds seen in training; 0 = off)."""
+    skip_rehearsed: bool = True
+    """Whether the rehearsed synthetic pairs (``rehearse``) skip frames too; False: only the real
+    training drives' pairs do (``skip_augment`` of them)."""
     static_augment: float = 0.0
     """Probability that a training pair is one frame shown twice, the target the identity (what a
     camera that does not move sees; asks the model to compare its two frames; 0 = off)."""
@@ -469,7 +472,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
            "entropy_coef"),
     "training": ("epochs", "budget_cpu_s", "batch_size", "lr", "rot_weight", "grad_clip", "weight_decay",
                  "step_loss", "window", "window_loss", "ema", "init_units", "val_every", "seed", "num_workers", "precision"),
-    "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "static_augment", "rehearse"),
+    "data": ("flip_augment", "reverse_augment", "photometric_augment", "skip_augment", "skip_rehearsed",
+             "static_augment", "rehearse"),
     "prediction": ("predict_rollouts", "predict_seed"),
 }
 

@@ -181,6 +181,44 @@ def test_frame_skip_target_statistics_are_those_of_the_drawn_mixture(seqs: list[
         stats_from_sequences(seqs, skip=-0.1)
 
 
+def test_frame_skip_only_in_the_sequences_that_may(seqs: list[CachedSequence]) -> None:
+    """``skipping`` keeps a sequence's pairs one frame apart (the rehearsed streets with
+    skip_rehearsed=false); the statistics take one skip probability per sequence."""
+    image_stats, target_stats = stats_from_sequences(seqs, stride=1)
+    ds = PairDataset(seqs, image_stats, target_stats, skip=1.0, skipping=[False, True])
+    both = PairDataset(seqs, image_stats, target_stats, skip=1.0)
+    k0 = [i for i in range(len(ds)) if ds.locate(i)[0] == 0 and ds.can_skip(i)]
+    k1 = [i for i in range(len(ds)) if ds.locate(i)[0] == 1 and ds.can_skip(i)]
+    assert k0 and k1
+    for i in k0:  # sequence 00 may not skip: its pair is the plain one
+        assert all(torch.equal(a, b) for a, b in zip(ds.item(i, skipped=True), ds.item(i)))
+    for i in k1:  # sequence 01 skips as without the flags
+        assert all(torch.equal(a, b) for a, b in zip(ds.item(i, skipped=True), both.item(i, skipped=True)))
+        assert not torch.equal(ds.item(i, skipped=True)[1], ds.item(i)[1])
+    # the draws stay those of every item, the batch those of its items
+    torch.manual_seed(3)
+    first = [ds._draw() for _ in range(10)]
+    torch.manual_seed(3)
+    assert [both._draw() for _ in range(10)] == first
+    _assert_drawn_and_batched(ds, 3, 50, (49, 51))
+    # one probability for each sequence: the same as a scalar when they are equal, and a
+    # sequence at 0 weighs only its one-frame motion
+    _, scalar = stats_from_sequences(seqs, stride=1, skip=0.3)
+    _, listed = stats_from_sequences(seqs, stride=1, skip=[0.3, 0.3])
+    assert np.array_equal(scalar.mean, listed.mean) and np.array_equal(scalar.std, listed.std)
+    _, mixed = stats_from_sequences(seqs, stride=1, skip=[0.0, 0.3])
+    values = [ds.raw_target(i) for i in range(len(ds))]
+    weights = [1.0 if ds.locate(i)[0] == 0 or not ds.can_skip(i) else 0.7 for i in range(len(ds))]
+    values += [ds.raw_target(i, skipped=True) for i in k1]
+    weights += [0.3] * len(k1)
+    v, w = np.array(values), np.array(weights)
+    np.testing.assert_allclose(mixed.mean, (w[:, None] * v).sum(0) / w.sum(), rtol=1e-12, atol=1e-12)
+    with pytest.raises(DataError, match="one flag per sequence"):
+        PairDataset(seqs, image_stats, target_stats, skipping=[True])
+    with pytest.raises(DataError, match="one probability per sequence"):
+        stats_from_sequences(seqs, skip=[0.3])
+
+
 @pytest.mark.parametrize("skip", [0.0, 0.3])
 def test_time_reversal_target_statistics_are_those_of_the_drawn_mixture(seqs: list[CachedSequence], skip: float) -> None:
     """With reverse, half the drawn pairs are played backwards: the statistics are those of both halves."""

@@ -120,6 +120,22 @@ def test_a_rehearsing_epoch_reads_rehearsal_pairs(tiny_data, cache_dir, streets,
     assert len(order) == 22 and int((order >= 22).sum()) == 11
 
 
+@pytest.mark.parametrize("rehearsed", [True, False])
+def test_skip_rehearsed_decides_whether_the_streets_skip(tiny_data, cache_dir, streets, tmp_path, rehearsed):
+    from ramvo.data.dataset import stats_from_sequences
+    from ramvo.train.trainer import Trainer
+
+    cfg = get_config("ppo-256", tiny_overrides(rehearse=0.5, skip_augment=0.3, skip_rehearsed=rehearsed))
+    t = Trainer(cfg, _opts(tiny_data, tmp_path / "run", cache_dir, rehearse=streets))
+    t._load_data()
+    n, m = len(t.train_seqs), len(t.rehearse_seqs)
+    assert t.train_set.skipping == [True] * n + [rehearsed] * m
+    weights = [0.5 / t.own_pairs] * n + [0.5 / sum(len(s) - 1 for s in t.rehearse_seqs)] * m
+    _, expected = stats_from_sequences([*t.train_seqs, *t.rehearse_seqs], skip=[0.3] * n + [0.3 * rehearsed] * m,
+                                       weights=weights)
+    np.testing.assert_allclose(t.target_stats.mean, expected.mean, rtol=1e-12)
+
+
 def test_rehearsal_needs_its_drives_and_a_share(tiny_data, cache_dir, streets, tmp_path):
     with pytest.raises(TrainError, match=r"rehearse=0.5 .*--rehearse DIR"):
         train(get_config("ppo-256", tiny_overrides(rehearse=0.5)), _opts(tiny_data, tmp_path / "a", cache_dir))

@@ -111,6 +111,9 @@ class PairDataset(Dataset):
         photometric: strength of the per-frame gain and offset (0 = off).
         skip: probability that an item skips a frame (frames ``t``, ``t+2``; 0 = off).
         static: probability that an item is frame ``t`` twice, target the identity (0 = off).
+        skipping: one flag per sequence, whether its pairs may skip (None: all); a pair of a
+            sequence that may not still draws its skip (the draws stay those of every item) and
+            keeps frames ``t``, ``t+1``.
     """
 
     def __init__(
@@ -123,6 +126,7 @@ class PairDataset(Dataset):
         photometric: float = 0.0,
         skip: float = 0.0,
         static: float = 0.0,
+        skipping: Sequence[bool] | None = None,
     ) -> None:
         if not sequences:
             raise DataError("a pair dataset needs at least one sequence")
@@ -138,6 +142,9 @@ class PairDataset(Dataset):
         self.static = float(static)
         if not 0.0 <= self.static <= 1.0:
             raise DataError(f"static is a probability in [0, 1], got {static}")
+        self.skipping = [True] * len(self.sequences) if skipping is None else [bool(x) for x in skipping]
+        if len(self.skipping) != len(self.sequences):
+            raise DataError(f"skipping needs one flag per sequence, got {len(self.skipping)} for {len(self.sequences)}")
         self.has_targets = target_stats is not None
         for seq in self.sequences:
             if len(seq) < 2:
@@ -223,7 +230,7 @@ class PairDataset(Dataset):
         """Write pair ``index`` (augmented) into ``out [2, H, W]``; return its (normalised) target."""
         k, t = self.locate(index)
         seq = self.sequences[k]
-        skipped = skipped and self.can_skip(index) and not static
+        skipped = skipped and self.can_skip(index) and self.skipping[k] and not static
         if static:
             frames = seq.frames[[t, t]]
         else:
@@ -299,7 +306,7 @@ class PairDataset(Dataset):
 
 
 def stats_from_sequences(
-    sequences: Sequence[CachedSequence], stride: int = 10, skip: float = 0.0, reverse: bool = False,
+    sequences: Sequence[CachedSequence], stride: int = 10, skip: float | Sequence[float] = 0.0, reverse: bool = False,
     static: float = 0.0, weights: Sequence[float] | None = None,
 ) -> tuple[ImageStats, TargetStats]:
     """Training statistics: image mean/std of every ``stride``-th cached frame, target mean/std of all pairs.
@@ -315,13 +322,16 @@ def stats_from_sequences(
     time (a 256-bin histogram is accumulated), so the caches are never loaded whole.
     ``weights``: one per sequence, the weight of each of its pairs and frames (the share of an
     epoch a rehearsal drive is drawn with, :class:`~ramvo.train.trainer.Trainer`); None weighs
-    every pair alike. Every sequence needs poses.
+    every pair alike. ``skip``: one probability for all, or one per sequence. Every sequence needs poses.
     """
     if not sequences:
         raise DataError("statistics need at least one training sequence")
     if stride < 1:
         raise DataError(f"stride must be at least 1, got {stride}")
-    for name, value in (("skip", skip), ("static", static)):
+    skips = [float(skip)] * len(sequences) if np.isscalar(skip) else [float(p) for p in skip]
+    if len(skips) != len(sequences):
+        raise DataError(f"skip needs one probability per sequence, got {len(skips)} for {len(sequences)}")
+    for name, value in [*(("skip", p) for p in skips), ("static", static)]:
         if not 0.0 <= value <= 1.0:
             raise DataError(f"{name} is a probability in [0, 1], got {value}")
     scale = [1.0] * len(sequences) if weights is None else [float(x) for x in weights]
@@ -330,7 +340,7 @@ def stats_from_sequences(
                         f"for {len(sequences)} sequences)")
     hist = np.zeros(256, dtype=np.float64)
     targets, pair_weights = [], []
-    for seq, k in zip(sequences, scale):
+    for seq, k, skip in zip(sequences, scale, skips):
         if seq.poses is None:
             raise DataError(f"sequence {seq.name} has no ground-truth poses ({seq.source}); it cannot be a training sequence")
         for t in range(0, len(seq), stride):

@@ -128,6 +128,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            pretrained=True, rehearse=ROAD_STREETS,
            description="kitti-subset-road-rehearse-lr1e-4 with 3 pairs in 10 (real and rehearsed) spanning two "
            "frames: steps up to 2.2 m on the real drives (02, the fastest, reaches 1.54 m a frame)"),
+    Recipe("kitti-subset-road-rehearse-lr1e-4-skipreal", "anchored-256",
+           ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.5", "lr=1e-4", "skip_augment=0.3",
+            "skip_rehearsed=false"), pretrained=True, rehearse=ROAD_STREETS,
+           description="kitti-subset-road-rehearse-lr1e-4-skip with only the real drives' pairs spanning two frames "
+           "(the rehearsed streets, up to 1.64 m a frame already, stay one frame apart)"),
     Recipe("kitti-subset-road-rehearse75-lr1e-4", "anchored-256",
            ("step_loss=1", "static_augment=0.2", "road_glimpse=true", "rehearse=0.75", "lr=1e-4"), pretrained=True,
            rehearse=ROAD_STREETS,

@@ -266,15 +266,17 @@ class Trainer:
             other = sum(len(s) - 1 for s in self.rehearse_seqs)
             f = self.cfg.rehearse
             weights = [(1.0 - f) / max(own, 1)] * len(self.train_seqs) + [f / other] * len(self.rehearse_seqs)
+        skipping = [True] * len(self.train_seqs) + [self.cfg.skip_rehearsed] * len(self.rehearse_seqs)
         self.image_stats, self.target_stats = stats_from_sequences(
-            [*self.train_seqs, *self.rehearse_seqs], skip=self.cfg.skip_augment, reverse=self.cfg.reverse_augment,
+            [*self.train_seqs, *self.rehearse_seqs], skip=[self.cfg.skip_augment * s for s in skipping],
+            reverse=self.cfg.reverse_augment,
             static=self.cfg.static_augment, weights=weights,
         )
         self.camera, self.fps = training_camera(self.train_seqs)
         self.train_set = PairDataset(
             [*self.train_seqs, *self.rehearse_seqs], self.image_stats, self.target_stats, flip=self.cfg.flip_augment,
             reverse=self.cfg.reverse_augment, photometric=self.cfg.photometric_augment,
-            skip=self.cfg.skip_augment, static=self.cfg.static_augment,
+            skip=self.cfg.skip_augment, static=self.cfg.static_augment, skipping=skipping,
         )
         self.val_sets = {
             s.name: PairDataset([s], self.image_stats, self.target_stats) for s in self.val_seqs if s.poses is not None
