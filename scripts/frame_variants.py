@@ -23,6 +23,7 @@ import numpy as np
 
 from ramvo.data.kitti import read_sequence
 from ramvo.data.preprocess import load_gray
+from ramvo.trajectory import write_kitti
 
 Change = Callable[[np.ndarray, int], np.ndarray]
 
@@ -56,7 +57,7 @@ def write_variant(data: Path, drive: str, out: Path, kind: str, frames: int | No
         times = (src / "times.txt").read_text().splitlines()[:n]
         (dst / "times.txt").write_text("\n".join(times) + "\n")
     if seq.poses is not None:
-        np.savetxt(out / "poses" / f"{drive}.txt", seq.poses[:n, :3, :].reshape(n, 12), fmt="%.9e")
+        write_kitti(out / "poses" / f"{drive}.txt", seq.poses[:n])
     change = KINDS[kind]
     for i, frame in enumerate(seq.frames[:n]):
         x = load_gray(frame).astype(np.float32)
